@@ -1,0 +1,147 @@
+"""Arrangements: ordered sequences of modules from one catalogue, starting with a base."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Iterable
+
+import numpy as np
+
+from .moduleset import ModuleSet
+
+SEPARATOR = " > "
+
+
+@dataclass(frozen=True, eq=False)
+class Arrangement:
+    """An immutable module sequence. Equal arrangements (same catalogue, same modules) hash alike.
+
+    The empty arrangement is the root of the search tree; `valid_next()` is the action mask: which modules may be
+    appended so that the sequence stays buildable and can still be completed within `n_max` modules.
+    """
+
+    module_set: ModuleSet
+    indices: tuple[int, ...] = ()
+
+    def __post_init__(self):
+        idx = tuple(int(i) for i in self.indices)
+        object.__setattr__(self, "indices", idx)
+        ms = self.module_set
+        if len(idx) > ms.n_max:
+            raise ValueError(f"arrangement has {len(idx)} modules, more than n_max = {ms.n_max}")
+        for k, i in enumerate(idx):
+            if not 0 <= i < len(ms):
+                raise ValueError(f"module index {i} at position {k} is outside set {ms.name} (0..{len(ms) - 1})")
+        if idx and not ms.is_base[idx[0]]:
+            raise ValueError(f"an arrangement starts with a base, not {ms.names[idx[0]]}")
+        for k in range(1, len(idx)):
+            a, b = idx[k - 1], idx[k]
+            if not ms.follows[a, b]:
+                allowed = ", ".join(ms.successors(a)) or "nothing"
+                raise ValueError(f"{ms.names[b]} cannot follow {ms.names[a]} (position {k}); "
+                                 f"{ms.names[a]} accepts: {allowed}")
+        for k, i in enumerate(idx[:-1]):
+            if ms.is_end_effector[i]:
+                raise ValueError(f"nothing can follow the end-effector {ms.names[i]} (position {k})")
+
+    # -- construction ----------------------------------------------------------------------------------------------
+    @classmethod
+    def from_names(cls, module_set: ModuleSet, names: Iterable[str]) -> "Arrangement":
+        return cls(module_set, tuple(module_set.index(n) for n in names))
+
+    @classmethod
+    def parse(cls, module_set: ModuleSet, text: str) -> "Arrangement":
+        """Parse the compact form `base-up > X5-9 > link-0.50 > tool` (also accepts commas)."""
+        parts = [p.strip() for p in text.replace(",", ">").split(">")]
+        parts = [p for p in parts if p]
+        if not parts:
+            raise ValueError("empty arrangement string")
+        return cls.from_names(module_set, parts)
+
+    def append(self, index: int) -> "Arrangement":
+        return Arrangement(self.module_set, self.indices + (int(index),))
+
+    def children(self) -> list["Arrangement"]:
+        return [self.append(i) for i in np.flatnonzero(self.valid_next())]
+
+    # -- properties ------------------------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Arrangement) and self.indices == other.indices and \
+            self.module_set.name == other.module_set.name
+
+    def __hash__(self) -> int:
+        return hash((self.module_set.name, self.indices))
+
+    def __str__(self) -> str:
+        return SEPARATOR.join(self.names)
+
+    def __repr__(self) -> str:
+        return f"Arrangement({self.module_set.name!r}, {str(self)!r})"
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.module_set.names[i] for i in self.indices)
+
+    @property
+    def modules(self):
+        return tuple(self.module_set.modules[i] for i in self.indices)
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.indices) and bool(self.module_set.is_end_effector[self.indices[-1]])
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.module_set.is_actuator[list(self.indices)].sum()) if self.indices else 0
+
+    @property
+    def mass(self) -> float:
+        return float(sum(self.module_set.masses[i] for i in self.indices))
+
+    def cost(self, w_joints: float, w_mass: float) -> float:
+        """Penalty of eq. (5): w_J N_J(A) + w_M M(A)."""
+        return w_joints * self.n_joints + w_mass * self.mass
+
+    def valid_next(self) -> np.ndarray:
+        """Boolean mask over the catalogue: modules that may be appended."""
+        ms = self.module_set
+        if self.complete or len(self) >= ms.n_max:
+            return np.zeros(len(ms), dtype=bool)
+        if not self.indices:
+            return ms.is_base.copy()
+        mask = ms.follows[self.indices[-1]] & ~ms.is_base
+        if len(self) == ms.n_max - 1:  # the last slot must finish the robot
+            mask = mask & ms.is_end_effector
+        return mask
+
+    @cached_property
+    def one_hot(self) -> np.ndarray:
+        """`n_max` x N_m one-hot rows, zero padded (section 3.1)."""
+        ms = self.module_set
+        x = np.zeros((ms.n_max, len(ms)), dtype=np.float32)
+        x[np.arange(len(self)), list(self.indices)] = 1.0
+        x.setflags(write=False)
+        return x
+
+
+def random_arrangement(module_set: ModuleSet, rng: np.random.Generator, n_joints: int | None = None) -> Arrangement:
+    """A uniformly random complete arrangement; with `n_joints`, one with exactly that many actuators."""
+    ms = module_set
+    for _ in range(10000):
+        a = Arrangement(ms)
+        while not a.complete:
+            mask = a.valid_next()
+            if n_joints is not None:
+                if a.n_joints >= n_joints:
+                    mask = mask & ~ms.is_actuator
+                else:
+                    mask = mask & ~ms.is_end_effector
+            if not mask.any():
+                break
+            a = a.append(rng.choice(np.flatnonzero(mask)))
+        if a.complete and (n_joints is None or a.n_joints == n_joints):
+            return a
+    raise ValueError(f"set {ms.name} has no complete arrangement with {n_joints} joints within n_max = {ms.n_max}")

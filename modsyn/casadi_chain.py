@@ -1,0 +1,235 @@
+"""Generic CasADi functions of a serial chain, for IK and NLP heuristics.
+
+The chain is not baked in: the fixed transforms F[0..J] and the joint bounds are function inputs, so one function
+(compiled once per machine and cached on disk) serves every arrangement with at most J joints. A chain with fewer
+joints is padded with identity transforms and joints bounded to [0, 0].
+
+Layout of one problem's parameter column `P` (see `problem_params`):
+    F (12 (J+1): rotation column-major, then translation) | target p, n (6) | lower (J) | upper (J) | w_axis (1)
+    | body radius (J+1) | body active (J+1) | boxes (6 B: centre, half-size)
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+POINTS_PER_BODY = 2   # collision points along each body's segment (IK-time approximation; coal decides after)
+LAMBDA0 = 1e-2        # initial Levenberg-Marquardt damping
+FAR = 1e3             # centre of padding boxes
+
+
+def n_params(j_max: int, n_boxes: int) -> int:
+    return 12 * (j_max + 1) + 6 + 2 * j_max + 1 + 2 * (j_max + 1) + 6 * n_boxes
+
+
+def _unpack(P, j_max: int, n_boxes: int):
+    o = 0
+    F = []
+    for _ in range(j_max + 1):
+        R = ca.reshape(P[o:o + 9], 3, 3)
+        t = P[o + 9:o + 12]
+        F.append((R, t))
+        o += 12
+    target = P[o:o + 6]; o += 6
+    lb = P[o:o + j_max]; o += j_max
+    ub = P[o:o + j_max]; o += j_max
+    w_axis = P[o]; o += 1
+    radius = P[o:o + j_max + 1]; o += j_max + 1
+    active = P[o:o + j_max + 1]; o += j_max + 1
+    boxes = [(P[o + 6 * b:o + 6 * b + 3], P[o + 6 * b + 3:o + 6 * b + 6]) for b in range(n_boxes)]
+    return F, target, lb, ub, w_axis, radius, active, boxes
+
+
+def _forward(q, F, j_max):
+    """Body frames (R, t) in the world, for body 0..J, and the tip (R, t)."""
+    R, t = F[0]
+    frames = [(ca.SX.eye(3), ca.SX.zeros(3))]
+    for j in range(j_max):
+        c, s = ca.cos(q[j]), ca.sin(q[j])
+        Rz = ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+        R = R @ Rz
+        frames.append((R, t))
+        Rf, tf = F[j + 1]
+        t = t + R @ tf
+        R = R @ Rf
+    return frames, (R, t)
+
+
+def _pose_residual(q, F, target, w_axis, j_max):
+    frames, (R, t) = _forward(q, F, j_max)
+    n = R[:, 2]
+    return ca.vertcat(t - target[:3], w_axis * (n - target[3:])), frames, (R, t)
+
+
+def _collision_residual(frames, tip, F, radius, active, boxes, j_max):
+    """Per collision point: total interpenetration with the boxes; per far-apart point pair: their overlap."""
+    points = []  # (body, position, radius)
+    for b in range(j_max + 1):
+        R, t = frames[b]
+        end = t + R @ F[b][1] if b < j_max else tip[1]
+        for k in range(POINTS_PER_BODY):
+            s = (k + 0.5) / POINTS_PER_BODY
+            points.append((b, t + s * (end - t), radius[b] * active[b]))
+    res = []
+    for b, c, r in points:
+        pen = 0
+        for centre, half in boxes:
+            d = ca.fabs(c - centre) - half
+            outside = ca.norm_2(ca.fmax(d, 0) + 1e-12)
+            inside = ca.fmin(ca.mmax(d), 0)
+            pen = pen + ca.fmax(0, r - (outside + inside))
+        res.append(pen)
+    for i, (ba, ca_, ra) in enumerate(points):
+        for bb, cb, rb in points[i + 1:]:
+            if bb - ba >= 2:
+                gap = ca.norm_2(ca_ - cb + 1e-12) - (ra + rb)
+                res.append(ca.fmax(0, -gap) * active[ba] * active[bb])
+    return ca.vertcat(*res)
+
+
+def lm_step(j_max: int, n_boxes: int, collisions: bool) -> ca.Function:
+    """One damped Gauss-Newton step with step acceptance: x = [q; lambda; P] -> [q_next; lambda_next; P].
+
+    The parameters ride along in the state so that `fold` can repeat the step without stacking them per step.
+    """
+    x = ca.SX.sym("x", j_max + 1 + n_params(j_max, n_boxes))
+    q, lam, P = x[:j_max], x[j_max], x[j_max + 1:]
+    F, target, lb, ub, w_axis, radius, active, boxes = _unpack(P, j_max, n_boxes)
+
+    def residual(qq):
+        e, frames, tip = _pose_residual(qq, F, target, w_axis, j_max)
+        if collisions:
+            e = ca.vertcat(e, _collision_residual(frames, tip, F, radius, active, boxes, j_max))
+        return e
+
+    e = residual(q)
+    Jac = ca.jacobian(e, q)
+    H = Jac.T @ Jac
+    g = Jac.T @ e
+    A = H + lam * (ca.diag(ca.diag(H)) + 1e-6 * ca.SX.eye(j_max))
+    dq = -ca.solve(A, g)
+    q_new = ca.fmin(ca.fmax(q + dq, lb), ub)
+    e_new = residual(q_new)
+    better = ca.dot(e_new, e_new) < ca.dot(e, e)
+    q_next = ca.if_else(better, q_new, q)
+    lam_next = ca.fmin(ca.fmax(ca.if_else(better, lam * 0.3, lam * 5.0), 1e-7), 1e7)
+    return ca.Function(f"lm_step_j{j_max}_b{n_boxes}_{'c' if collisions else 'p'}", [x],
+                       [ca.vertcat(q_next, lam_next, P)])
+
+
+def fk_function(j_max: int) -> ca.Function:
+    """(q, F) -> (tip position, tip z axis, tip rotation): the chain's FK as a CasADi function."""
+    q = ca.SX.sym("q", j_max)
+    Fp = ca.SX.sym("F", 12 * (j_max + 1))
+    F = [(ca.reshape(Fp[12 * i:12 * i + 9], 3, 3), Fp[12 * i + 9:12 * i + 12]) for i in range(j_max + 1)]
+    _, (R, t) = _forward(q, F, j_max)
+    return ca.Function(f"fk_j{j_max}", [q, Fp], [t, R[:, 2], R])
+
+
+def pack_fixed(fixed, j_max: int) -> np.ndarray:
+    """F[0..n] (4x4 each) padded with identities to J+1 transforms, flattened in the layout above."""
+    if len(fixed) - 1 > j_max:
+        raise ValueError(f"chain has {len(fixed) - 1} joints, more than the function's {j_max}")
+    out = np.zeros(12 * (j_max + 1))
+    for i in range(j_max + 1):
+        T = fixed[i] if i < len(fixed) else np.eye(4)
+        out[12 * i:12 * i + 9] = T[:3, :3].reshape(-1, order="F")
+        out[12 * i + 9:12 * i + 12] = T[:3, 3]
+    return out
+
+
+def problem_params(fixed, lower, upper, targets, j_max: int, boxes=(), n_boxes: int = 0, w_axis: float = 0.1,
+                   radius=None) -> np.ndarray:
+    """Parameter columns, one per target (n_params x N_T)."""
+    n = len(fixed) - 1
+    targets = np.atleast_2d(np.asarray(targets, dtype=float))
+    col = np.zeros(n_params(j_max, n_boxes))
+    o = 12 * (j_max + 1)
+    col[:o] = pack_fixed(fixed, j_max)
+    o += 6
+    col[o:o + n] = lower; o += j_max
+    col[o:o + n] = upper; o += j_max
+    col[o] = w_axis; o += 1
+    r = np.zeros(j_max + 1)
+    if radius is not None:
+        r[:n + 1] = radius
+    col[o:o + j_max + 1] = r; o += j_max + 1
+    col[o:o + n + 1] = 1.0; o += j_max + 1
+    bx = np.tile([FAR, FAR, FAR, 1e-3, 1e-3, 1e-3], n_boxes)
+    for b, box in enumerate(list(boxes)[:n_boxes]):
+        bx[6 * b:6 * b + 3] = box.center
+        bx[6 * b + 3:6 * b + 6] = np.asarray(box.size) / 2
+    col[o:o + 6 * n_boxes] = bx
+    P = np.repeat(col[:, None], len(targets), axis=1)
+    P[12 * (j_max + 1):12 * (j_max + 1) + 6] = targets.T
+    return P
+
+
+# -- compiled and cached ---------------------------------------------------------------------------------------------
+_cache: dict = {}
+_lock = threading.Lock()
+
+
+def cache_dir() -> Path:
+    d = Path(os.environ.get("MODSYN_CACHE", Path.home() / ".cache" / "modsyn")) / f"casadi-{ca.__version__}"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def compiled(f: ca.Function) -> ca.Function:
+    """`f` as compiled C, cached on disk by the hash of its code; the interpreted `f` where there is no compiler."""
+    with _lock:
+        key = f.name()
+        if key in _cache:
+            return _cache[key]
+        cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+        result = f
+        if cc and os.environ.get("MODSYN_NO_JIT") != "1":
+            try:
+                result = _compile(f, cc)
+            except (subprocess.CalledProcessError, OSError, RuntimeError) as e:
+                warnings.warn(f"modsyn: compiling {key} failed ({e}); using the interpreted CasADi function")
+        _cache[key] = result
+        return result
+
+
+def _compile(f: ca.Function, cc: str) -> ca.Function:
+    with tempfile.TemporaryDirectory() as tmp:
+        name = f.name()
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        cg.add(f)
+        cg.generate(tmp + os.sep)
+        src = Path(tmp, f"{name}.c").read_text()
+        digest = hashlib.sha1(src.encode()).hexdigest()[:16]
+        so = cache_dir() / f"{name}-{digest}.so"
+        if not so.exists():
+            part = so.with_suffix(f".{os.getpid()}.tmp")
+            # -O0 on the large collision-aware step: as fast to run as -O2 there (it is straight-line code) and
+            # 10x faster to compile (1 s instead of 11 s)
+            opt = "-O1" if f.n_instructions() < 10000 else "-O0"
+            subprocess.run([cc, opt, "-shared", "-fPIC", "-o", str(part), str(Path(tmp, f"{name}.c")), "-lm"],
+                           check=True, capture_output=True)
+            os.replace(part, so)
+    return ca.external(name, str(so))
+
+
+def batched_solver(j_max: int, n_boxes: int, collisions: bool, iterations: int, batch: int) -> ca.Function:
+    """[Q0; lambda0; P] (J+1+n_params x batch) -> the same after `iterations` LM steps, each column on its own."""
+    key = ("solver", j_max, n_boxes, collisions, iterations, batch)
+    with _lock:
+        if key in _cache:
+            return _cache[key]
+    step = compiled(lm_step(j_max, n_boxes, collisions))
+    solver = step.fold(iterations).map(batch)
+    with _lock:
+        _cache[key] = solver
+    return solver

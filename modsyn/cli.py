@@ -1,0 +1,223 @@
+"""The `modsyn` command line. Every error ends in one line on stderr and exit status 2."""
+from __future__ import annotations
+
+import functools
+import json
+import os
+import time
+from pathlib import Path
+
+import click
+
+from . import __version__
+
+
+class UsageFailure(click.ClickException):
+    exit_code = 2
+
+    def show(self, file=None):
+        click.echo(f"modsyn: error: {self.format_message()}", err=True)
+
+
+def friendly(fn):
+    """Turn expected failures (bad files, unknown names, bad values) into one-line errors."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except click.ClickException:
+            raise
+        except (ValueError, LookupError, OSError) as e:
+            msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
+            raise UsageFailure(str(msg)) from None
+        except Exception as e:  # a bug: still one line, unless asked for the traceback
+            if os.environ.get("MODSYN_DEBUG"):
+                raise
+            raise UsageFailure(f"internal error: {type(e).__name__}: {e} (MODSYN_DEBUG=1 shows the traceback)") \
+                from None
+    return wrapper
+
+
+def _registry():
+    from .registry import registry
+    return registry()
+
+
+def _load_task(path):
+    from .task import Task
+    return Task.load(path)
+
+
+def _parse_options(pairs, what):
+    """`--option name=value` pairs; values parsed as JSON where they can be."""
+    out = {}
+    for p in pairs:
+        if "=" not in p:
+            raise UsageFailure(f"{what} option {p!r}: expected NAME=VALUE")
+        k, v = p.split("=", 1)
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+    return out
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="modsyn")
+def main():
+    """Design modular serial robots for a task."""
+
+
+# -- plugins and catalogues ------------------------------------------------------------------------------------------
+@main.command()
+@friendly
+def plugins():
+    """List every installed plugin: group, name, description, source package."""
+    rows = [(p.group, p.name, p.description, f"{p.package} {p.version}") for p in _registry().plugins()]
+    widths = [max(len(r[i]) for r in rows + [("group", "name", "", "package")]) for i in (0, 1)]
+    click.echo(f"{'group':<{widths[0]}}  {'name':<{widths[1]}}  package / description")
+    for g, n, d, pkg in rows:
+        click.echo(f"{g:<{widths[0]}}  {n:<{widths[1]}}  [{pkg}] {d}")
+
+
+@main.group(invoke_without_command=True)
+@click.pass_context
+@friendly
+def sets(ctx):
+    """List module sets (`modsyn sets show NAME` for one)."""
+    if ctx.invoked_subcommand is None:
+        reg = _registry()
+        for name in reg.module_set_names():
+            ms = reg.module_set(name)
+            click.echo(f"{name:<18} {len(ms):>3} modules  n_max {ms.n_max:<3} {ms.description}")
+
+
+@sets.command("show")
+@click.argument("name")
+@friendly
+def sets_show(name):
+    """Print each module of a set: kind, mass, joint limits and torque, allowed successors."""
+    ms = _registry().module_set(name)
+    click.echo(f"{ms.name}: {ms.description} (n_max {ms.n_max})")
+    click.echo(f"{'#':>2}  {'module':<28} {'kind':<12} {'mass kg':>8}  {'joint (limits rad, peak Nm)':<30} successors")
+    for i, m in enumerate(ms.modules):
+        if m.joint:
+            j = m.joint
+            joint = f"[{j.lower:+.3f}, {j.upper:+.3f}] {j.peak_torque:g} Nm"
+        else:
+            joint = "-"
+        succ = ", ".join(ms.successors(i)) or "-"
+        click.echo(f"{i:>2}  {m.name:<28} {m.kind:<12} {m.mass:>8.3f}  {joint:<30} {succ}")
+
+
+# -- tasks -----------------------------------------------------------------------------------------------------------
+@main.group()
+def tasks():
+    """Task files: generate benchmark sets, check files."""
+
+
+@tasks.command("generate")
+@click.option("--seed", type=int, required=True, help="random seed; the same seed writes the same files")
+@click.option("--count", type=int, default=50, show_default=True, help="number of task files")
+@click.option("--targets", "n_targets", type=int, default=10, show_default=True, help="targets per task")
+@click.option("--max-obstacles", type=int, default=10, show_default=True, help="occupied voxels: 0 to this many")
+@click.argument("outdir", type=click.Path(file_okay=False))
+@friendly
+def tasks_generate(seed, count, n_targets, max_obstacles, outdir):
+    """Write the benchmark protocol's task sets into OUTDIR."""
+    from .task import generate_task_files
+    if count < 1 or n_targets < 1 or max_obstacles < 0:
+        raise UsageFailure("--count and --targets must be >= 1, --max-obstacles >= 0")
+    paths = generate_task_files(outdir, seed, count, n_targets, max_obstacles)
+    click.echo(f"wrote {len(paths)} task files to {outdir}")
+
+
+@tasks.command("check")
+@click.argument("files", nargs=-1, required=True, type=click.Path())
+@friendly
+def tasks_check(files):
+    """Validate task files; report each one's targets and obstacles."""
+    for f in files:
+        t = _load_task(f)
+        click.echo(f"{f}: ok, {len(t.targets)} targets, {len(t.grid.occupied)} occupied voxels, {len(t.boxes)} boxes")
+
+
+# -- evaluation ------------------------------------------------------------------------------------------------------
+def _evaluator_stack(reg, names, module_set, options=()):
+    from .evaluation import EvaluatorStack
+    names = list(names) or default_evaluators(module_set)
+    opts = _parse_options(options, "evaluator")
+    stack = []
+    for n in names:
+        cls = reg.get_class("evaluators", n)
+        mine = {k: v for k, v in opts.items() if k in getattr(cls, "options", {})}
+        stack.append(reg.evaluator(n, **mine))
+    unused = set(opts) - {k for n in names for k in getattr(reg.get_class("evaluators", n), "options", {})}
+    if unused:
+        raise UsageFailure(f"no chosen evaluator has option(s) {', '.join(sorted(unused))}")
+    return EvaluatorStack(stack)
+
+
+def default_evaluators(module_set) -> list[str]:
+    """IK always; the torque check where the catalogue's actuators have finite torque limits and asks for it."""
+    names = ["casadi-ik"]
+    if "torque" in module_set.name:
+        names.append("torque")
+    return names
+
+
+def _resolve_set(reg, set_name, task):
+    name = set_name or task.module_set
+    if not name:
+        raise UsageFailure("no module set: pass --set NAME or give the task file a `module_set`")
+    return reg.module_set(name)
+
+
+def write_result(out: Path, evaluation, extra: dict) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    from .robot import Robot
+    d = evaluation.to_dict()
+    d.update(extra)
+    (out / "result.json").write_text(json.dumps(d, indent=2, default=_json_default) + "\n")
+    Robot(evaluation.arrangement).export_urdf(out / "robot.urdf")
+    return out / "result.json"
+
+
+def _json_default(o):
+    import numpy as np
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+@main.command()
+@click.argument("task_file", type=click.Path())
+@click.option("--set", "set_name", help="module set (default: the task file's module_set)")
+@click.option("--arrangement", "arrangement_text", required=True,
+              help='modules in order, e.g. "base-up > X5-9 > link-0.50 > X5-9 > tool"')
+@click.option("--evaluator", "evaluators", multiple=True, help="evaluator plugin, repeatable, in order")
+@click.option("--option", "options", multiple=True, help="evaluator option NAME=VALUE, repeatable")
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="result directory")
+@friendly
+def evaluate(task_file, set_name, arrangement_text, evaluators, options, out):
+    """Evaluate one arrangement on a task; writes OUT/result.json and OUT/robot.urdf."""
+    from .arrangement import Arrangement
+    reg = _registry()
+    task = _load_task(task_file)
+    ms = _resolve_set(reg, set_name, task)
+    arrangement = Arrangement.parse(ms, arrangement_text)
+    if not arrangement.complete:
+        raise UsageFailure(f"the arrangement must end with an end-effector: {arrangement}")
+    stack = _evaluator_stack(reg, evaluators, ms, options)
+    t0 = time.perf_counter()
+    ev = stack.evaluate(arrangement, task)
+    seconds = time.perf_counter() - t0
+    path = write_result(Path(out), ev, {"task": task.name, "evaluations": stack.evaluations, "seconds": seconds})
+    click.echo(f"{arrangement}: {'feasible' if ev.feasible else 'infeasible'}, {ev.n_reached}/{len(ev.targets)} "
+               f"targets, cost {ev.cost:.4f}, {seconds * 1e3:.0f} ms -> {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,96 @@
+"""Evaluation results and the evaluator stack.
+
+An evaluator is a class with `name`, `description`, `options` ({option: (default, help)}) and
+`evaluate(robot, task, previous) -> Evaluation`, where `previous` is the result of the evaluator before it in the
+stack (None for the first). Evaluators only ever make targets harder to reach.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Sequence
+
+import numpy as np
+
+from .arrangement import Arrangement
+from .robot import Robot
+from .task import Task
+
+
+@dataclass
+class TargetResult:
+    reached: bool
+    joint_angles: np.ndarray           # URDF joint order (joint1..jointN)
+    position_error: float              # m
+    axis_error: float                  # 1 - n . n_EE
+    penetration: float = 0.0           # worst interpenetration depth (m) at joint_angles
+    torques: np.ndarray | None = None  # static joint torques (Nm), when an evaluator computed them
+    failure: str = ""                  # why not reached: unreachable | collision | torque | motion
+    alternatives: list = field(default_factory=list, repr=False)  # other pose solutions, not collision-checked
+
+    def to_dict(self) -> dict:
+        return {
+            "reached": bool(self.reached),
+            "joint_angles": [float(x) for x in self.joint_angles],
+            "position_error": float(self.position_error),
+            "axis_error": float(self.axis_error),
+            "penetration": float(self.penetration),
+            "torques": None if self.torques is None else [float(x) for x in self.torques],
+            **({"failure": self.failure} if self.failure else {}),
+        }
+
+
+@dataclass
+class Evaluation:
+    arrangement: Arrangement
+    targets: list[TargetResult]
+    cost: float
+    evaluators: tuple[str, ...] = ()
+    seconds: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def feasible(self) -> bool:
+        return all(t.reached for t in self.targets)
+
+    @property
+    def n_reached(self) -> int:
+        return sum(t.reached for t in self.targets)
+
+    @property
+    def objective(self) -> float:
+        """Eq. (6): sum over targets of F = reach - cost."""
+        return float(self.n_reached - len(self.targets) * self.cost)
+
+    def to_dict(self) -> dict:
+        return {"arrangement": list(self.arrangement.names), "arrangement_string": str(self.arrangement),
+                "module_set": self.arrangement.module_set.name, "feasible": self.feasible, "cost": self.cost,
+                "n_joints": self.arrangement.n_joints, "mass": self.arrangement.mass,
+                "targets_reached": self.n_reached, "targets": [t.to_dict() for t in self.targets],
+                "evaluators": list(self.evaluators), **self.extra}
+
+
+class EvaluatorStack:
+    """Evaluators run in order on one robot; counts complete-robot evaluations."""
+
+    def __init__(self, evaluators: Sequence):
+        if not evaluators:
+            raise ValueError("an evaluator stack needs at least one evaluator")
+        self.evaluators = list(evaluators)
+        self.evaluations = 0
+        self.seconds = 0.0
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(e.name for e in self.evaluators)
+
+    def evaluate(self, arrangement: Arrangement | Robot, task: Task) -> Evaluation:
+        t0 = time.perf_counter()
+        robot = arrangement if isinstance(arrangement, Robot) else Robot(arrangement)
+        result = None
+        for ev in self.evaluators:
+            result = ev.evaluate(robot, task, result)
+        self.evaluations += 1
+        dt = time.perf_counter() - t0
+        self.seconds += dt
+        return replace(result, evaluators=self.names, seconds=dt)
