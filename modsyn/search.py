@@ -1,0 +1,173 @@
+"""The search interface: a searcher explores arrangements under a budget and reports as it goes (anytime).
+
+A searcher is a class with `name`, `description`, `options` and `run(ctx)`, a generator that calls
+`ctx.evaluate(arrangement)` for complete robots and `ctx.heuristic.score(...)` for partial ones, and yields after
+each evaluation so the driver can report progress and stop it when the budget is spent. A heuristic is a class with
+`name`, `description`, `options` and `score(parent, children, task) -> array of h` (higher is more promising).
+
+`search()` drives both and returns a `SearchResult`: the cheapest feasible robot found, or the best infeasible one,
+marked as such.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable
+
+import numpy as np
+
+from .arrangement import Arrangement
+from .evaluation import Evaluation, EvaluatorStack
+from .moduleset import ModuleSet
+from .task import Task
+
+
+@dataclass(frozen=True)
+class Budget:
+    seconds: float | None = None
+    evaluations: int | None = None
+
+    def __post_init__(self):
+        if self.seconds is None and self.evaluations is None:
+            raise ValueError("a search budget needs a time limit and/or a number of evaluations")
+        if self.seconds is not None and not self.seconds > 0:
+            raise ValueError(f"time limit must be positive, got {self.seconds}")
+        if self.evaluations is not None and self.evaluations < 1:
+            raise ValueError(f"evaluation budget must be >= 1, got {self.evaluations}")
+
+
+@dataclass(frozen=True)
+class Event:
+    """A feasible robot found: its arrangement, cost, and when (search seconds, evaluations so far)."""
+    seconds: float
+    evaluations: int
+    cost: float
+    arrangement: Arrangement
+    improved: bool
+
+    def to_dict(self) -> dict:
+        return {"seconds": self.seconds, "evaluations": self.evaluations, "cost": self.cost,
+                "arrangement": list(self.arrangement.names)}
+
+
+class BudgetExhausted(Exception):
+    """Raised inside a searcher when it asks for work after the budget is spent."""
+
+
+class SearchContext:
+    """What a searcher may use: the task, the catalogue, the (caching) evaluator, the heuristic, an RNG, the clock."""
+
+    def __init__(self, task: Task, module_set: ModuleSet, evaluator: EvaluatorStack, heuristic, budget: Budget,
+                 seed: int = 0, on_event: Callable[[Event], None] | None = None):
+        self.task = task
+        self.module_set = module_set
+        self.evaluator = evaluator
+        self.heuristic = heuristic
+        self.budget = budget
+        self.rng = np.random.default_rng(seed)
+        self.seed = seed
+        self.on_event = on_event
+        self.cache: dict[Arrangement, Evaluation] = {}
+        self.evaluations = 0
+        self.heuristic_calls = 0
+        self.history: list[Event] = []
+        self.best: Evaluation | None = None
+        self.best_infeasible: Evaluation | None = None
+        self._t0 = time.perf_counter()
+        self.stopped_by = "exhausted"
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self._t0
+
+    def out_of_budget(self) -> bool:
+        b = self.budget
+        if b.evaluations is not None and self.evaluations >= b.evaluations:
+            self.stopped_by = "evaluations"
+            return True
+        if b.seconds is not None and self.elapsed() >= b.seconds:
+            self.stopped_by = "time"
+            return True
+        return False
+
+    def evaluate(self, arrangement: Arrangement) -> Evaluation:
+        """Evaluate a complete robot; an arrangement already evaluated is answered from the cache, uncounted."""
+        if arrangement in self.cache:
+            return self.cache[arrangement]
+        if self.out_of_budget():
+            raise BudgetExhausted
+        ev = self.evaluator.evaluate(arrangement, self.task)
+        self.evaluations += 1
+        self.cache[arrangement] = ev
+        if ev.feasible:
+            improved = self.best is None or ev.cost < self.best.cost - 1e-12
+            if improved:
+                self.best = ev
+                event = Event(self.elapsed(), self.evaluations, ev.cost, arrangement, True)
+                self.history.append(event)
+                if self.on_event:
+                    self.on_event(event)
+        elif self.best_infeasible is None or (ev.n_reached, -ev.cost) > (self.best_infeasible.n_reached,
+                                                                         -self.best_infeasible.cost):
+            self.best_infeasible = ev
+        return ev
+
+    def score(self, parent: Arrangement, children: list[Arrangement]) -> np.ndarray:
+        if self.out_of_budget():
+            raise BudgetExhausted
+        self.heuristic_calls += 1
+        return np.asarray(self.heuristic.score(parent, children, self.task), dtype=float)
+
+
+@dataclass
+class SearchResult:
+    best: Evaluation | None             # cheapest feasible robot, or None
+    best_infeasible: Evaluation | None  # the robot reaching most targets (then cheapest), when none is feasible
+    history: list[Event]                # every improvement of the best feasible cost
+    evaluations: int
+    seconds: float
+    stopped_by: str                     # time | evaluations | exhausted (the searcher had nothing left to try)
+    heuristic_calls: int = 0
+    plugins: dict = field(default_factory=dict)
+
+    @property
+    def feasible(self) -> bool:
+        return self.best is not None
+
+    @property
+    def answer(self) -> Evaluation | None:
+        return self.best or self.best_infeasible
+
+    @property
+    def first_feasible(self) -> Event | None:
+        return self.history[0] if self.history else None
+
+    def summary(self) -> dict:
+        first = self.first_feasible
+        last = self.history[-1] if self.history else None
+        return {
+            "first_feasible": None if first is None else {"seconds": first.seconds, "evaluations": first.evaluations,
+                                                          "cost": first.cost},
+            "best": None if last is None else {"seconds": last.seconds, "evaluations": last.evaluations,
+                                               "cost": last.cost},
+            "history": [e.to_dict() for e in self.history],
+            "evaluations": self.evaluations,
+            "heuristic_calls": self.heuristic_calls,
+            "seconds": self.seconds,
+            "stopped_by": self.stopped_by,
+        }
+
+
+def search(task: Task, module_set: ModuleSet, searcher, evaluator: EvaluatorStack, heuristic, budget: Budget,
+           seed: int = 0, on_event: Callable[[Event], None] | None = None,
+           on_progress: Callable[[SearchContext], None] | None = None) -> SearchResult:
+    ctx = SearchContext(task, module_set, evaluator, heuristic, budget, seed, on_event)
+    try:
+        for _ in searcher.run(ctx):
+            if on_progress:
+                on_progress(ctx)
+            if ctx.out_of_budget():
+                break
+    except BudgetExhausted:
+        pass
+    return SearchResult(ctx.best, None if ctx.best else ctx.best_infeasible, ctx.history, ctx.evaluations,
+                        ctx.elapsed(), ctx.stopped_by, ctx.heuristic_calls)
