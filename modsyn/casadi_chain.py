@@ -228,8 +228,17 @@ def batched_solver(j_max: int, n_boxes: int, collisions: bool, iterations: int, 
     with _lock:
         if key in _cache:
             return _cache[key]
-    step = compiled(lm_step(j_max, n_boxes, collisions))
-    solver = step.fold(iterations).map(batch)
+    step_key = ("step", j_max, n_boxes, collisions)
+    with _lock:
+        step = _cache.get(step_key)
+    if step is None:  # building the SX graph of the collision-aware step alone takes ~90 ms: once per process
+        step = compiled(lm_step(j_max, n_boxes, collisions))
+        with _lock:
+            _cache[step_key] = step
+    fold_key = ("fold", j_max, n_boxes, collisions, iterations)
+    with _lock:
+        fold = _cache.setdefault(fold_key, step.fold(iterations))
+    solver = fold.map(batch)
     with _lock:
         _cache[key] = solver
     return solver

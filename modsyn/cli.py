@@ -4,6 +4,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -221,3 +222,109 @@ def evaluate(task_file, set_name, arrangement_text, evaluators, options, out):
 
 if __name__ == "__main__":
     main()
+
+
+# -- search ----------------------------------------------------------------------------------------------------------
+def default_heuristic(reg, module_set) -> str:
+    """The learned heuristic where weights exist for the set, else the NLP heuristic of Ha et al."""
+    if "dqn" in reg.names("heuristics"):
+        cls = reg.get_class("heuristics", "dqn")
+        if getattr(cls, "available_for", lambda ms: False)(module_set):
+            return "dqn"
+    return "ha-nlp"
+
+
+class ProgressLine:
+    """One live status line on a terminal; on a pipe, a line per improvement and one every few seconds."""
+
+    def __init__(self, budget, stream=None):
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.budget = budget
+        self.last = 0.0
+        self.first = None
+
+    def event(self, e):
+        if self.first is None:
+            self.first = e
+        if not self.tty:
+            click.echo(f"  feasible: cost {e.cost:.4f} at {e.seconds:.2f} s after {e.evaluations} evaluations: "
+                       f"{e.arrangement}", err=True)
+
+    def tick(self, ctx):
+        now = ctx.elapsed()
+        if now - self.last >= (0.1 if self.tty else 5.0):
+            self.last = now
+            self.show(now, ctx.evaluations, ctx.best)
+
+    def show(self, seconds, evaluations, best, final=False):
+        limit = f"/{self.budget.seconds:g}" if self.budget.seconds else ""
+        ev_limit = f"/{self.budget.evaluations}" if self.budget.evaluations else ""
+        best = f"best {best.cost:.4f}" if best else "no feasible robot yet"
+        line = f"search {seconds:6.1f}{limit} s  evaluations {evaluations}{ev_limit}  {best}"
+        if self.tty:
+            click.echo("\r" + line.ljust(78), nl=final, err=True)
+        else:
+            click.echo(line, err=True)
+
+
+@main.command("search")
+@click.argument("task_file", type=click.Path())
+@click.option("--set", "set_name", help="module set (default: the task file's module_set)")
+@click.option("--searcher", default="best-first", show_default=True, help="searcher plugin")
+@click.option("--heuristic", help="heuristic plugin (default: dqn where trained weights exist, else ha-nlp)")
+@click.option("--evaluator", "evaluators", multiple=True,
+              help="evaluator plugin, repeatable, in order (default: casadi-ik, plus torque for torque sets)")
+@click.option("--option", "options", multiple=True, help="evaluator option NAME=VALUE, repeatable")
+@click.option("--searcher-option", "searcher_options", multiple=True, help="searcher option NAME=VALUE")
+@click.option("--heuristic-option", "heuristic_options", multiple=True, help="heuristic option NAME=VALUE")
+@click.option("--time-limit", type=float, help="search seconds (default 60 when no budget is given)")
+@click.option("--max-evaluations", type=int, help="complete robots to evaluate at most")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--pictures/--no-pictures", default=True, show_default=True, help="write robot.png and robot.html")
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="result directory")
+@friendly
+def search_command(task_file, set_name, searcher, heuristic, evaluators, options, searcher_options,
+                   heuristic_options, time_limit, max_evaluations, seed, pictures, out):
+    """Search for the cheapest robot that reaches every target of TASK_FILE."""
+    from .search import Budget, search
+    reg = _registry()
+    task = _load_task(task_file)
+    ms = _resolve_set(reg, set_name, task)
+    if time_limit is None and max_evaluations is None:
+        time_limit = 60.0
+    budget = Budget(time_limit, max_evaluations)
+    stack = _evaluator_stack(reg, evaluators, ms, options)
+    heuristic = heuristic or default_heuristic(reg, ms)
+    h = reg.heuristic(heuristic, **_parse_options(heuristic_options, "heuristic"))
+    s = reg.searcher(searcher, **_parse_options(searcher_options, "searcher"))
+    click.echo(f"searching {task.name} ({len(task.targets)} targets, {len(task.obstacles)} obstacles) with {ms.name}: "
+               f"{searcher} + {heuristic}, evaluators {' + '.join(stack.names)}", err=True)
+    progress = ProgressLine(budget)
+    result = search(task, ms, s, stack, h, budget, seed, on_event=progress.event, on_progress=progress.tick)
+    progress.show(result.seconds, result.evaluations, result.best, final=True)
+    answer = result.answer
+    if answer is None:
+        raise UsageFailure("the search evaluated no complete robot within its budget")
+    plugins_used = {"searcher": _plugin_entry(reg, s), "heuristic": _plugin_entry(reg, h),
+                    "evaluators": [_plugin_entry(reg, e) for e in stack.evaluators]}
+    extra = {"task": task.name, "searcher": searcher, "heuristic": heuristic, "seed": seed,
+             "budget": {"seconds": budget.seconds, "evaluations": budget.evaluations},
+             **result.summary(), "plugins": plugins_used}
+    if not result.feasible:
+        extra["note"] = "no feasible robot found: this is the best infeasible one (most targets reached, then cheapest)"
+    outdir = Path(out)
+    write_result(outdir, answer, extra)
+    if pictures:
+        from .picture import robot_html, robot_png
+        robot_png(answer, task, outdir / "robot.png")
+        robot_html(answer, task, outdir / "robot.html")
+    status = "feasible" if result.feasible else "NO feasible robot; best infeasible"
+    click.echo(f"{status}: {answer.arrangement}  cost {answer.cost:.4f}, {answer.n_reached}/{len(answer.targets)} "
+               f"targets; {result.evaluations} evaluations in {result.seconds:.2f} s (stopped by {result.stopped_by})"
+               f" -> {outdir}/result.json")
+
+
+def _plugin_entry(reg, obj) -> dict:
+    pkg, ver = reg.version_of(obj)
+    return {"name": obj.name, "package": pkg, "version": ver}

@@ -71,6 +71,7 @@ class SearchContext:
         self.evaluations = 0
         self.heuristic_calls = 0
         self.history: list[Event] = []
+        self.stats: dict = {}  # searcher-specific counts (e.g. pruned candidates), reported in result.json
         self.best: Evaluation | None = None
         self.best_infeasible: Evaluation | None = None
         self._t0 = time.perf_counter()
@@ -127,7 +128,7 @@ class SearchResult:
     seconds: float
     stopped_by: str                     # time | evaluations | exhausted (the searcher had nothing left to try)
     heuristic_calls: int = 0
-    plugins: dict = field(default_factory=dict)
+    stats: dict = field(default_factory=dict)
 
     @property
     def feasible(self) -> bool:
@@ -154,6 +155,7 @@ class SearchResult:
             "heuristic_calls": self.heuristic_calls,
             "seconds": self.seconds,
             "stopped_by": self.stopped_by,
+            **({"stats": self.stats} if self.stats else {}),
         }
 
 
@@ -170,4 +172,4 @@ def search(task: Task, module_set: ModuleSet, searcher, evaluator: EvaluatorStac
     except BudgetExhausted:
         pass
     return SearchResult(ctx.best, None if ctx.best else ctx.best_infeasible, ctx.history, ctx.evaluations,
-                        ctx.elapsed(), ctx.stopped_by, ctx.heuristic_calls)
+                        ctx.elapsed(), ctx.stopped_by, ctx.heuristic_calls, ctx.stats)

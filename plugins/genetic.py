@@ -1,0 +1,180 @@
+"""`genetic`: the genetic-algorithm baseline of section 3.4.
+
+An individual is a gene g in [0, 1)^n_max read module by module: element j picks among the modules valid after the
+first j (`Arrangement.valid_next()`, in catalogue order) the one at floor(g_j * count). Decoding stops at an
+end-effector; a gene that gets to the last slot is finished there, since only end-effectors are valid in it.
+
+Fitness is a penalty (lower is better): the robot's cost w_J N_J + w_M M plus, for every target not reached,
+`error_weight` * (1 + min(error_cap, position_error / eps_p + axis_error / eps_n [+ torque overload])), or just
+`error_weight` per target with `fitness=reached`. A target the torque evaluator rejects is unreached like any other;
+its pose error is small, so its relative overload is added to tell a nearly strong enough arm from a hopeless one.
+An incomplete gene (a catalogue whose rules dead-end) scores worse than every complete robot.
+
+Each generation keeps the `elite` fraction unchanged and breeds the rest from it: two elite parents, crossover with
+probability `crossover_rate`, then each gene element resampled with probability `mutation_rate`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from modsyn.arrangement import Arrangement
+from modsyn.chain import Chain
+from modsyn.hookspecs import hookimpl
+
+CROSSOVERS = ("uniform", "one-point")
+FITNESS = ("error", "reached")
+
+
+def _optional_int(value, what):
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "none", "null")):
+        return None
+    v = int(value)
+    if v < 1:
+        raise ValueError(f"genetic: {what} must be >= 1 or None, got {value!r}")
+    return v
+
+
+class Genetic:
+    name = "genetic"
+    description = "genetic algorithm over genes in [0,1)^n_max decoded into valid modules (paper 3.4)"
+    options = {
+        "population": (30, "individuals per generation"),
+        "elite": (0.2, "fraction of each generation kept unchanged and used as parents"),
+        "crossover": ("uniform", "crossover of two parents' genes: uniform | one-point"),
+        "crossover_rate": (0.9, "probability that a child is a crossover of two parents (else a copy of one)"),
+        "mutation_rate": (0.1, "probability that each gene element is resampled"),
+        "generations": (None, "generations to run, the random first one included (None: until the budget)"),
+        "fitness": ("error", "target term: error (capped normalised IK error of unreached targets) | reached"),
+        "error_cap": (10.0, "cap on one unreached target's normalised IK error"),
+        "error_weight": (1.0, "penalty per unit of target error, in cost units"),
+        "patience": (100, "stop after this many generations that evaluate no new robot (None: never)"),
+    }
+
+    def __init__(self, registry=None, population=30, elite=0.2, crossover="uniform", crossover_rate=0.9,
+                 mutation_rate=0.1, generations=None, fitness="error", error_cap=10.0, error_weight=1.0,
+                 patience=100):
+        self.population = int(population)
+        self.elite = float(elite)
+        self.crossover = str(crossover)
+        self.crossover_rate = float(crossover_rate)
+        self.mutation_rate = float(mutation_rate)
+        self.generations = _optional_int(generations, "generations")
+        self.fitness = str(fitness)
+        self.error_cap = float(error_cap)
+        self.error_weight = float(error_weight)
+        self.patience = _optional_int(patience, "patience")
+        if self.population < 2:
+            raise ValueError(f"genetic: population must be >= 2, got {population!r}")
+        if not 0 < self.elite < 1:
+            raise ValueError(f"genetic: elite is a fraction in (0, 1), got {elite!r}")
+        if self.crossover not in CROSSOVERS:
+            raise ValueError(f"genetic: crossover must be one of {', '.join(CROSSOVERS)}, got {crossover!r}")
+        if self.fitness not in FITNESS:
+            raise ValueError(f"genetic: fitness must be one of {', '.join(FITNESS)}, got {fitness!r}")
+        for what, v in (("crossover_rate", self.crossover_rate), ("mutation_rate", self.mutation_rate)):
+            if not 0 <= v <= 1:
+                raise ValueError(f"genetic: {what} is a probability in [0, 1], got {v!r}")
+        if self.error_cap < 0 or self.error_weight < 0:
+            raise ValueError("genetic: error_cap and error_weight must be >= 0")
+        self.generation = 0
+
+    # -- genes -----------------------------------------------------------------------------------------------------
+    @staticmethod
+    def decode(module_set, gene) -> Arrangement:
+        a = Arrangement(module_set)
+        for g in gene:
+            choices = np.flatnonzero(a.valid_next())
+            if not len(choices):
+                break
+            a = a.append(choices[min(int(g * len(choices)), len(choices) - 1)])
+            if a.complete:
+                break
+        return a
+
+    def _breed(self, rng, elites: np.ndarray, n: int) -> np.ndarray:
+        k, length = elites.shape
+        children = np.empty((n, length))
+        for c in range(n):
+            a, b = rng.integers(k, size=2)
+            child = elites[a].copy()
+            if rng.random() < self.crossover_rate:
+                if self.crossover == "uniform":
+                    take = rng.random(length) < 0.5
+                else:
+                    take = np.arange(length) >= rng.integers(1, length) if length > 1 else np.zeros(1, bool)
+                child[take] = elites[b][take]
+            mutate = rng.random(length) < self.mutation_rate
+            child[mutate] = rng.random(int(mutate.sum()))
+            children[c] = child
+        return children
+
+    # -- fitness ---------------------------------------------------------------------------------------------------
+    def penalty(self, evaluation, task, torque_margin: float = 1.0) -> float:
+        total = 0.0
+        limits = None
+        for t in evaluation.targets:
+            if t.reached:
+                continue
+            if self.fitness == "reached":
+                total += 1.0
+                continue
+            err = t.position_error / task.eps_p + t.axis_error / task.eps_n
+            if t.failure == "torque" and t.torques is not None:
+                if limits is None:
+                    limits = Chain.of(evaluation.arrangement).peak_torque * torque_margin
+                err += float(np.max(np.abs(t.torques) / limits - 1.0, initial=0.0))
+            total += 1.0 + min(self.error_cap, err)
+        return evaluation.cost + self.error_weight * total
+
+    def _incomplete_penalty(self, arrangement, task) -> float:
+        worst = len(task.targets) * (1.0 + (self.error_cap if self.fitness == "error" else 0.0))
+        return task.cost(arrangement) + self.error_weight * worst + 1.0
+
+    @staticmethod
+    def _torque_margin(evaluator) -> float:
+        for ev in getattr(evaluator, "evaluators", ()):
+            if ev.name == "torque":
+                return float(getattr(ev, "margin", 1.0))
+        return 1.0
+
+    # -- search ----------------------------------------------------------------------------------------------------
+    def run(self, ctx):
+        ms, task, rng = ctx.module_set, ctx.task, ctx.rng
+        margin = self._torque_margin(ctx.evaluator)
+        P = self.population
+        n_elite = min(P - 1, max(1, int(round(self.elite * P))))
+        scores: dict[Arrangement, float] = {}
+        genes = rng.random((P, ms.n_max))
+        self.generation, stale = 0, 0
+        while True:
+            fitness = np.empty(P)
+            new = 0
+            for k in range(P):
+                a = self.decode(ms, genes[k])
+                if not a.complete:
+                    fitness[k] = self._incomplete_penalty(a, task)
+                    yield None
+                    continue
+                if a not in ctx.cache:
+                    new += 1
+                ev = ctx.evaluate(a)
+                if a not in scores:
+                    scores[a] = self.penalty(ev, task, margin)
+                fitness[k] = scores[a]
+                # after every individual, evaluated or cached: a population of known robots must still let the
+                # driver stop on time
+                yield ev
+            self.generation += 1
+            if self.generations is not None and self.generation >= self.generations:
+                return
+            stale = 0 if new else stale + 1
+            if self.patience is not None and stale >= self.patience:
+                return
+            order = np.argsort(fitness, kind="stable")
+            elites = genes[order[:n_elite]]
+            genes = np.vstack([elites, self._breed(rng, elites, P - n_elite)])
+
+
+@hookimpl
+def modsyn_searchers():
+    return [Genetic]

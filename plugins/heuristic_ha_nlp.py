@@ -1,0 +1,105 @@
+"""`ha-nlp`, after Ha et al. 2018: score a partial robot by how close its distal frame can get to each target.
+
+For each child A and target i, a small NLP (solved in CasADi, batched over children x targets x restarts) gives
+d_i = min_q ||p_distal(A, q) - p_i|| with joint limits as bounds (position only; for a complete child, the tool tip
+and the tool axis as in the reach function). Then
+
+    h(A) = -(cost(A) + c * sum_i max(0, d_i - r_rem(A)))
+
+where r_rem(A) bounds the reach that the modules still allowed can add: the largest sum of module offsets over the
+module sequences that can still complete A within n_max (dynamic programming over the connection rule), so a
+shortfall the remaining modules could close costs nothing.
+c (default 1 per metre) puts a metre of shortfall on the scale of the cost weights (a 7-joint HEBI arm costs ~0.6).
+Like the original, it ignores obstacles.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from modsyn import casadi_chain as cc
+from modsyn.chain import Chain
+from modsyn.hookspecs import hookimpl
+
+
+class HaNLP:
+    name = "ha-nlp"
+    description = "Ha et al. 2018: per-target NLP of the partial robot's closest approach (CasADi), obstacles ignored"
+    options = {
+        "c": (1.0, "weight of a metre of reach shortfall"),
+        "restarts": (4, "random restarts of each per-target NLP"),
+        "iterations": (20, "Levenberg-Marquardt iterations of each NLP"),
+        "seed": (0, "seed of the restarts"),
+    }
+
+    def __init__(self, registry=None, c=1.0, restarts=4, iterations=20, seed=0):
+        self.c = float(c)
+        self.restarts = int(restarts)
+        self.iterations = int(iterations)
+        self.seed = int(seed)
+
+    @staticmethod
+    def remaining_reach(arrangement) -> float:
+        """Largest sum of module offsets that the slots left can still add, ending with an end-effector (dynamic
+        programming over the connection rule); by the triangle inequality it bounds the extra reach."""
+        if arrangement.complete:
+            return 0.0
+        table = _reach_table(arrangement.module_set)
+        return float(table[arrangement.module_set.n_max - len(arrangement), arrangement.indices[-1]])
+
+    def distances(self, children, task) -> np.ndarray:
+        """d[child, target]: closest approach of each child's distal frame to each target."""
+        targets = task.target_array
+        nt, R = len(targets), self.restarts
+        w_axis = task.eps_p / np.sqrt(2 * task.eps_n)
+        chains = [Chain.of(c) for c in children]
+        jm = max(7, max(ch.n_joints for ch in chains))
+        rng = np.random.default_rng([self.seed, *children[0].indices])
+        cols_P, cols_Q = [], []
+        for child, ch in zip(children, chains):
+            P = cc.problem_params(ch.fixed, ch.lower, ch.upper, targets, jm, w_axis=w_axis if child.complete else 0.0)
+            cols_P.append(np.repeat(P, R, axis=1))
+            Q = np.zeros((jm, nt * R))
+            Q[:ch.n_joints] = rng.uniform(ch.lower[:, None], ch.upper[:, None], (ch.n_joints, nt * R))
+            cols_Q.append(Q)
+        P, Q0 = np.hstack(cols_P), np.hstack(cols_Q)
+        batch = P.shape[1]
+        X0 = np.vstack([Q0, np.full((1, batch), cc.LAMBDA0), P])
+        X = np.asarray(cc.batched_solver(jm, 0, False, self.iterations, batch)(X0))
+        fk = cc.fk_function(jm).map(batch)
+        p, n, _ = fk(X[:jm], P[:12 * (jm + 1)])
+        p, n = np.asarray(p), np.asarray(n)
+        d = np.linalg.norm(p - P[12 * (jm + 1):12 * (jm + 1) + 3], axis=0)
+        complete = np.repeat([c.complete for c in children], nt * R)
+        axis_err = 1.0 - np.sum(n * P[12 * (jm + 1) + 3:12 * (jm + 1) + 6], axis=0)
+        d = d + np.where(complete, axis_err * task.eps_p / task.eps_n, 0.0)
+        return d.reshape(len(children), nt, R).min(axis=2)
+
+    def score(self, parent, children, task) -> np.ndarray:
+        d = self.distances(children, task)
+        r_rem = np.array([self.remaining_reach(c) for c in children])
+        shortfall = np.maximum(0.0, d - r_rem[:, None]).sum(axis=1)
+        cost = np.array([task.cost(c) for c in children])
+        return -(cost + self.c * shortfall)
+
+
+_tables: dict = {}
+
+
+def _reach_table(ms) -> np.ndarray:
+    """best[k, i]: the largest offset sum of at most k more modules after module i, the last an end-effector."""
+    key = (ms.name, ms.names, ms.n_max)
+    if key not in _tables:
+        off = np.array([np.linalg.norm(m.transform.xyz) for m in ms.modules])
+        best = np.full((ms.n_max + 1, len(ms)), -np.inf)
+        for k in range(1, ms.n_max + 1):
+            for i in range(len(ms)):
+                for j in np.flatnonzero(ms.follows[i]):
+                    v = off[j] + (0.0 if ms.is_end_effector[j] else best[k - 1, j])
+                    best[k, i] = max(best[k, i], v)
+        _tables[key] = best
+    return _tables[key]
+
+
+@hookimpl
+def modsyn_heuristics():
+    return [HaNLP]

@@ -1,0 +1,144 @@
+"""The `casadi-ik` evaluator: FK-generated targets are reached, and every "reached" is true when checked independently
+with a pinocchio + coal model parsed from the exported URDF."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from modsyn import Arrangement, Box, Grid, Robot, Target, Task
+from modsyn.arrangement import random_arrangement
+from modsyn.evaluation import EvaluatorStack
+
+from conftest import hand_length, verify
+
+BASE_VOXEL = (2, 2, 2)  # the default grid's voxel holding the origin: floor((0 + 0.625) / 0.25) = 2
+
+
+def test_fk_targets_are_reached_and_every_reached_is_true(hebi11, ik_stack, rng, fk_targets, urdf_check):
+    total = reached = 0
+    free = [v for v in np.ndindex(5, 5, 5) if v != BASE_VOXEL]
+    for _ in range(50):
+        a = random_arrangement(hebi11, rng, n_joints=int(rng.integers(3, 8)))
+        robot = Robot(a)
+        occupied = [free[i] for i in rng.choice(len(free), int(rng.integers(0, 4)), replace=False)]
+        grid = Grid(occupied=tuple(occupied))
+        obstacles = tuple(grid.voxel_box(v) for v in grid.occupied)
+        targets, _ = fk_targets(robot, rng, 10, obstacles)
+        task = Task(tuple(targets), grid=grid)
+        ev = ik_stack.evaluate(robot, task)
+        assert ev.arrangement == a and ev.evaluators == ("casadi-ik",)
+        assert ev.feasible == all(r.reached for r in ev.targets)
+        assert ev.cost == pytest.approx(0.025 * a.n_joints + 0.1 * a.mass)
+        reached += verify(urdf_check(robot, obstacles), task, ev)
+        total += len(targets)
+    assert ik_stack.evaluations == 50
+    print(f"\ncasadi-ik reached {reached}/{total} = {reached / total:.3f} of FK-generated targets")
+    assert reached / total >= 0.95
+
+
+def test_free_boxes_are_collision_geometry(hebi11, ik_stack, rng, fk_targets, urdf_check):
+    """Not grid-aligned boxes, a few per task, thin and large: claims stay true."""
+    total = reached = 0
+    for _ in range(10):
+        a = random_arrangement(hebi11, rng, n_joints=int(rng.integers(3, 7)))
+        robot = Robot(a)
+        boxes = []
+        while len(boxes) < 3:
+            c = rng.uniform(-0.8, 0.8, 3)
+            if np.linalg.norm(c) > 0.3:
+                boxes.append(Box(c, rng.uniform(0.02, 0.4, 3)))
+        targets, _ = fk_targets(robot, rng, 10, tuple(boxes))
+        task = Task(tuple(targets), boxes=tuple(boxes))
+        ev = ik_stack.evaluate(robot, task)
+        reached += verify(urdf_check(robot, task.obstacles), task, ev)
+        total += len(targets)
+    assert reached / total >= 0.9
+
+
+def test_target_beyond_total_length_is_unreachable(hebi11, ik_stack, rng, urdf_check):
+    for _ in range(8):
+        a = random_arrangement(hebi11, rng, n_joints=int(rng.integers(1, 8)))
+        robot = Robot(a)
+        length = hand_length(a)
+        targets = []
+        for _ in range(4):
+            d = rng.normal(size=3)
+            targets.append(Target(1.05 * length * d / np.linalg.norm(d), rng.normal(size=3)))
+        task = Task(tuple(targets))
+        ev = ik_stack.evaluate(robot, task)
+        verify(urdf_check(robot), task, ev)
+        assert not ev.feasible
+        for r in ev.targets:
+            assert not r.reached and r.failure == "unreachable"
+            assert r.position_error >= 0.05 * length - 1e-9
+
+
+def test_wall_is_not_passed_through(hebi11, ik_stack, urdf_check):
+    """A 2-link arm whose joints are all vertical; a thick wall across the whole workspace at x in [0.2, 0.3] separates
+    the base from the target, so every pose solution passes through it."""
+    robot = Robot(Arrangement.parse(hebi11, "base-up > X5-9 > link-0.50 > X5-9 > link-0.50 > tool"))
+    z = 2 * 0.03105 + 2 * 0.04 + 0.05            # the tip height of this arm, whatever the joint angles
+    target = Target([0.6, 0.1, z], [0, 0, 1])
+    open_task = Task((target,))
+    ev = ik_stack.evaluate(robot, open_task)
+    assert ev.targets[0].reached                  # reachable without the wall
+    wall = Box([0.25, 0, 0], [0.1, 4.0, 4.0])
+    walled = Task.from_dict({"targets": [target.to_dict()],
+                             "obstacles": {"boxes": [wall.to_dict()]}})
+    check = urdf_check(robot, walled.obstacles)
+    ev = ik_stack.evaluate(robot, walled)
+    verify(check, walled, ev)
+    r = ev.targets[0]
+    assert not r.reached
+    assert r.failure in ("collision", "unreachable")
+    # the same wall as a voxelised obstacle (x voxel i = 3 spans [0.125, 0.375]) blocks too
+    grid_wall = Grid(occupied=tuple((3, j, k) for j in range(5) for k in range(5)))
+    voxel_task = Task((target,), grid=grid_wall)
+    ev = ik_stack.evaluate(robot, voxel_task)
+    verify(urdf_check(robot, voxel_task.obstacles), voxel_task, ev)
+    assert not ev.targets[0].reached
+
+
+def test_obstacle_forces_the_other_elbow(hebi11, ik_stack, urdf_check):
+    """A planar 2R arm has two pose solutions for a target inside its workspace (elbow left and right). A box over one
+    elbow leaves only the other: the target is reached, and the reported solution is the free elbow."""
+    robot = Robot(Arrangement.parse(hebi11, "base-up > X5-9 > link-0.50 > X5-9 > link-0.50 > tool"))
+    z = 2 * 0.03105 + 2 * 0.04 + 0.05
+    target = Target([0.7, 0.0, z], [0, 0, 1])
+    # by hand: law of cosines, |p| = 0.7 = 2 * 0.5 cos(q1) -> q1 = +-acos(0.7), elbow at 0.5 (cos q1, sin q1)
+    q1 = math.acos(0.7)
+    elbow_left = np.array([0.5 * math.cos(q1), 0.5 * math.sin(q1)])
+    blocker = Box([elbow_left[0], elbow_left[1], z - 0.05], [0.12, 0.12, 0.3])
+    task = Task((target,), boxes=(blocker,))
+    ev = ik_stack.evaluate(robot, task)
+    verify(urdf_check(robot, task.obstacles), task, ev)
+    r = ev.targets[0]
+    assert r.reached
+    assert r.joint_angles[0] == pytest.approx(-q1, abs=0.05)   # the elbow on the -y side
+    assert r.joint_angles[1] == pytest.approx(2 * q1, abs=0.05)
+
+
+def test_results_do_not_depend_on_evaluation_order(hebi11, reg, rng, fk_targets):
+    """Restarts are seeded from the arrangement: the same robot on the same task gives the same answer."""
+    a = random_arrangement(hebi11, rng, n_joints=5)
+    b = random_arrangement(hebi11, rng, n_joints=4)
+    targets, _ = fk_targets(Robot(a), rng, 5)
+    task = Task(tuple(targets))
+    s1 = EvaluatorStack([reg.evaluator("casadi-ik")])
+    s2 = EvaluatorStack([reg.evaluator("casadi-ik")])
+    first = s1.evaluate(a, task)
+    s2.evaluate(b, task)
+    second = s2.evaluate(a, task)
+    assert [r.reached for r in first.targets] == [r.reached for r in second.targets]
+    for x, y in zip(first.targets, second.targets):
+        np.testing.assert_array_equal(x.joint_angles, y.joint_angles)
+    assert s2.evaluations == 2
+
+
+def test_unknown_evaluator_option_refused(reg):
+    with pytest.raises(LookupError, match="unknown option"):
+        reg.evaluator("casadi-ik", iteration=5)
+    with pytest.raises(LookupError, match="unknown evaluator 'nope'"):
+        reg.evaluator("nope")
