@@ -328,3 +328,29 @@ def search_command(task_file, set_name, searcher, heuristic, evaluators, options
 def _plugin_entry(reg, obj) -> dict:
     pkg, ver = reg.version_of(obj)
     return {"name": obj.name, "package": pkg, "version": ver}
+
+
+# -- training --------------------------------------------------------------------------------------------------------
+@main.command()
+@click.option("--set", "set_name", required=True, help="module set to train for")
+@click.option("--heuristic", default="dqn", show_default=True, help="a trainable heuristic plugin")
+@click.option("--episodes", type=int, help="stop after this many episodes")
+@click.option("--minutes", type=float, help="stop after this much wall time")
+@click.option("--resume", is_flag=True, help="continue the run in OUT from its last checkpoint")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--option", "options", multiple=True, help="training hyper-parameter NAME=VALUE (see the plugin)")
+@click.option("--out", type=click.Path(file_okay=False), required=True, help="run directory")
+@friendly
+def train(set_name, heuristic, episodes, minutes, resume, seed, options, out):
+    """Train a learned heuristic; OUT gets best.pt (kept by validation), last.pt, buffer.npz, log.csv."""
+    reg = _registry()
+    reg.module_set(set_name)
+    cls = reg.get_class("heuristics", heuristic)
+    if not hasattr(cls, "train"):
+        raise UsageFailure(f"heuristic {heuristic} is not trainable")
+    summary = cls.train(module_set=set_name, out=out, episodes=episodes, minutes=minutes, resume=resume, seed=seed,
+                        **_parse_options(options, "training"))
+    best = summary["best_validation"]
+    click.echo(f"trained {summary['episodes']} episodes in {summary['wall_seconds'] / 60:.1f} min; best validation "
+               f"{best['found']}/{best['of']} sets solved, {best['evaluations_to_first']:.1f} evaluations to first "
+               f"(at {best['episodes']} episodes) -> {out}/best.pt")

@@ -94,3 +94,19 @@ class EvaluatorStack:
         dt = time.perf_counter() - t0
         self.seconds += dt
         return replace(result, evaluators=self.names, seconds=dt)
+
+    def evaluate_many(self, pairs) -> list[Evaluation]:
+        """Evaluate (arrangement or robot, task) pairs; the first evaluator batches them where it can."""
+        t0 = time.perf_counter()
+        pairs = [(a if isinstance(a, Robot) else Robot(a), t) for a, t in pairs]
+        first, rest = self.evaluators[0], self.evaluators[1:]
+        if hasattr(first, "evaluate_many"):
+            results = first.evaluate_many(pairs)
+        else:
+            results = [first.evaluate(r, t, None) for r, t in pairs]
+        for ev in rest:
+            results = [ev.evaluate(r, t, prev) for (r, t), prev in zip(pairs, results)]
+        self.evaluations += len(pairs)
+        dt = time.perf_counter() - t0
+        self.seconds += dt
+        return [replace(r, evaluators=self.names, seconds=dt / len(pairs)) for r in results]

@@ -30,6 +30,7 @@ KIND_SHADE = {"base": -0.5, "actuator": -0.35, "link": 0.35, "bracket": 0.0, "en
 NEUTRAL_ARM = "#5a6f8c"        # the arm while animating along a path, which belongs to no single target
 MAX_PATH_FRAMES = 60
 PATH_STEP = 0.04               # rad of joint-space arc length per animation frame, before the cap
+SORT_STEP = 0.1                # m: longest polygon side the painter's sorts see on links and obstacles
 
 
 # -- geometry --------------------------------------------------------------------------------------------------------
@@ -83,11 +84,36 @@ def _outward_normals(V: np.ndarray, faces) -> np.ndarray:
     return np.array(out)
 
 
-def box_mesh(size):
-    hx, hy, hz = (0.5 * float(s) for s in size)
-    V = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    faces = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
-    return V, faces
+def box_mesh(size, step: float | None = None):
+    """A box centred on the origin. With `step`, each face is tiled into cells no longer than `step`: both
+    renderers sort polygons by their centres, and a big face sorted as one polygon paints over things in front of
+    most of it."""
+    size = np.asarray(size, dtype=float)
+    h = 0.5 * size
+    if step is None:
+        V = np.array([[sx * h[0], sy * h[1], sz * h[2]] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        return V, [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    verts, faces = [], []
+    for a in range(3):
+        b, c = (a + 1) % 3, (a + 2) % 3
+        nb, nc = (max(1, math.ceil(size[k] / step - 1e-9)) for k in (b, c))
+        for sign in (-1.0, 1.0):
+            for i in range(nb):
+                for j in range(nc):
+                    faces.append(list(range(len(verts), len(verts) + 4)))
+                    for di, dj in ((0, 0), (1, 0), (1, 1), (0, 1)):
+                        p = np.zeros(3)
+                        p[a], p[b], p[c] = sign * h[a], -h[b] + size[b] * (i + di) / nb, -h[c] + size[c] * (j + dj) / nc
+                        verts.append(p)
+    return np.array(verts), faces
+
+
+def box_edges(size) -> np.ndarray:
+    """The 12 edges of a box centred on the origin, as (12, 2, 3) end points."""
+    h = 0.5 * np.asarray(size, dtype=float)
+    C = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
+    return np.array([(C[i], C[j]) for i in range(8) for j in range(i + 1, 8)
+                     if np.count_nonzero(C[i] != C[j]) == 1])
 
 
 def shape_mesh(shape, segments: int = 20):
@@ -99,7 +125,8 @@ def shape_mesh(shape, segments: int = 20):
     lat = max(4, segments // 4)
     if t == "cylinder":
         r, h = d[0], d[1] / 2
-        return _revolution([(0.0, -h), (r, -h), (r, h), (0.0, h)], segments)
+        rings = max(1, math.ceil(2 * h / SORT_STEP))     # long links get rings, for the same reason as box tiles
+        return _revolution([(0.0, -h)] + [(r, z) for z in np.linspace(-h, h, rings + 1)] + [(0.0, h)], segments)
     if t == "sphere":
         r = d[0]
         th = np.linspace(-math.pi / 2, math.pi / 2, 2 * lat + 1)
@@ -247,7 +274,8 @@ def scene(evaluation, task, paths=None, title=None) -> dict:
     first = chain.module_frames[1][1] if len(chain.module_frames) > 1 else np.eye(4)
     plate = first @ _translation((0.0, 0.0, -0.006))
 
-    pts = [np.zeros(3)] + [tg.position for tg in task.targets]
+    # Arrow heads count too (about 0.2 m along each tool axis), or a target at the edge loses its arrow.
+    pts = [np.zeros(3)] + [tg.position for tg in task.targets] + [tg.position + 0.2 * tg.axis for tg in task.targets]
     for c in configs:
         pts += [np.array(c["tip"])[:3, 3]] + [np.array(p) for p in c["skeleton"]]
     for b in task.obstacles:
@@ -281,6 +309,7 @@ def scene(evaluation, task, paths=None, title=None) -> dict:
         "obstacles": [{"center": [_f(v) for v in b.center], "size": [_f(v) for v in b.size]} for b in task.obstacles],
         "base": {"pose": _pose12(plate), "radius": 0.07, "height": 0.012},
         "bounds": [[_f(v) for v in lo], [_f(v) for v in hi]],
+        "sort_step": SORT_STEP,
     }
 
 
@@ -293,7 +322,7 @@ def _summary(sc: dict) -> str:
 
 def _target_line(t: dict) -> str:
     state = "reached" if t["reached"] else f"NOT reached ({t['failure']})"
-    return f"{t['label']} {state}: {1000 * t['position_error']:.1f} mm, {t['axis_error_deg']:.1f}\u00b0"
+    return f"{t['label']} {state}, error {1000 * t['position_error']:.1f} mm / {t['axis_error_deg']:.1f}\u00b0"
 
 
 # -- PNG -------------------------------------------------------------------------------------------------------------
@@ -309,7 +338,7 @@ def robot_png(evaluation, task, path, title=None) -> Path:
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
     sc = scene(evaluation, task, title=title)
     path = Path(path)
@@ -320,9 +349,9 @@ def robot_png(evaluation, task, path, title=None) -> Path:
     # obstacles and the base against each other; per-artist sorting would get overlapping arms wrong.
     polys, fills, edges, widths = [], [], [], []
 
-    def add_mesh(T, V, faces, color, alpha, edge=None, edge_alpha=None, lw=0.0):
+    def add_mesh(T, V, faces, color, alpha, edge=None, edge_alpha=None, lw=0.0, normals=None):
         W = _transform(T, V)
-        N = _outward_normals(V, faces) @ T[:3, :3].T
+        N = (_outward_normals(V, faces) if normals is None else normals) @ T[:3, :3].T
         base = _rgb(color)
         for f, nrm in zip(faces, N):
             shade = 0.45 + 0.55 * abs(float(nrm @ light))
@@ -332,17 +361,19 @@ def robot_png(evaluation, task, path, title=None) -> Path:
             edges.append((*e, alpha if edge_alpha is None else edge_alpha))
             widths.append(lw)
 
+    obstacle_edges = []
     for b in sc["obstacles"]:
-        V, faces = box_mesh(b["size"])
-        add_mesh(_translation(b["center"]), V, faces, OBSTACLE_COLOR, 0.16, edge="#4a5a70", edge_alpha=0.55, lw=0.6)
+        V, faces = box_mesh(b["size"], SORT_STEP)
+        add_mesh(_translation(b["center"]), V, faces, OBSTACLE_COLOR, 0.16)
+        obstacle_edges.extend(box_edges(b["size"]) + np.array(b["center"]))
     base_T = np.vstack([np.array(sc["base"]["pose"]).reshape(3, 4), [0, 0, 0, 1]])
     V, faces = shape_mesh(Shape("cylinder", (sc["base"]["radius"], sc["base"]["height"])), 32)
     add_mesh(base_T, V, faces, BASE_COLOR, 1.0, lw=0.3)
-    meshes = [(np.array(s["vertices"]), s["faces"]) for s in sc["shapes"]]
+    meshes = [(np.array(s["vertices"]), s["faces"], np.array(s["normals"])) for s in sc["shapes"]]
     for c, t, colors in zip(sc["configs"], sc["targets"], sc["shape_colors"]):
-        for (V, faces), pose, col in zip(meshes, c["shapes"], colors):
+        for (V, faces, N), pose, col in zip(meshes, c["shapes"], colors):
             T = np.vstack([np.array(pose).reshape(3, 4), [0, 0, 0, 1]])
-            add_mesh(T, V, faces, col, 1.0 if t["reached"] else 0.3, lw=0.3)
+            add_mesh(T, V, faces, col, 1.0 if t["reached"] else 0.3, lw=0.3, normals=N)
 
     lo, hi = np.array(sc["bounds"][0]), np.array(sc["bounds"][1])
     mid, half = (lo + hi) / 2, float(np.max(hi - lo)) / 2
@@ -376,6 +407,11 @@ def robot_png(evaluation, task, path, title=None) -> Path:
         ax.set_title(name, fontsize=11, pad=2)
         for pane in (ax.xaxis.pane, ax.yaxis.pane, ax.zaxis.pane):
             pane.set_facecolor((0.96, 0.96, 0.97, 1.0))
+        # Obstacle outlines go under the polygons: whatever stands in front of an edge then covers it, the cheapest
+        # hidden-line cue there is.
+        if obstacle_edges:
+            ax.add_collection3d(Line3DCollection(obstacle_edges, colors=[(0.29, 0.35, 0.44, 0.6)], linewidths=0.7,
+                                                 zorder=0.8))
         ax.add_collection3d(Poly3DCollection(polys, facecolors=fills, edgecolors=edges, linewidths=widths,
                                              zorder=1))
         if proj == "persp":
@@ -402,6 +438,9 @@ def robot_png(evaluation, task, path, title=None) -> Path:
                          ls="-" if t["reached"] else (0, (4, 2.5)), alpha=1.0 if t["reached"] else 0.75, zorder=4)
             ax.plot(S[:, 0], S[:, 1], S[:, 2], **style)
             J = np.array(c["joints"]).reshape(-1, 6)
+            for j in J:                                 # each joint's axis, through its origin
+                e0, e1 = j[:3] - 0.25 * arrow * j[3:], j[:3] + 0.5 * arrow * j[3:]
+                ax.plot(*np.stack([e0, e1]).T, color="#222222", lw=0.9, alpha=style["alpha"], zorder=4)
             if len(J):
                 ax.scatter(J[:, 0], J[:, 1], J[:, 2], s=9, color="white", edgecolors=style["color"],
                            linewidths=0.8, depthshade=False, zorder=5, alpha=style["alpha"])
@@ -498,6 +537,7 @@ _HTML = """<!DOCTYPE html>
     <input type="range" id="frame" min="0" max="0" value="0">
     <span id="framelabel"></span>
   </div>
+  <div class="row" id="views">view:</div>
   <div class="row">
     <label><input type="checkbox" id="cb-shapes" checked> shapes</label>
     <label><input type="checkbox" id="cb-skeleton" checked> skeleton</label>
@@ -544,12 +584,35 @@ _JS = r"""
   const translate = (t) => [1, 0, 0, t[0], 0, 1, 0, t[1], 0, 0, 1, t[2]];
 
   // Local meshes built in Python; a box mesh for obstacles and a cylinder for the base plate made here.
+  // Obstacle faces are tiled (cells of at most STEP) and their edges cut likewise: the painter's sort goes by
+  // centres, and one big translucent face sorted as a whole would tint an arm passing in front of it.
+  const STEP = S.sort_step;
   function boxMesh(s) {
-    const h = mul(s, 0.5), V = [];
-    for (const x of [-1, 1]) for (const y of [-1, 1]) for (const z of [-1, 1]) V.push([x * h[0], y * h[1], z * h[2]]);
-    const F = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
-    const N = [[-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]];
-    return {vertices: V, faces: F, normals: N};
+    const h = mul(s, 0.5), V = [], F = [], N = [];
+    for (let a = 0; a < 3; a++) {
+      const b = (a + 1) % 3, c = (a + 2) % 3;
+      const nb = Math.max(1, Math.ceil(s[b] / STEP - 1e-9)), nc = Math.max(1, Math.ceil(s[c] / STEP - 1e-9));
+      for (const sign of [-1, 1])
+        for (let i = 0; i < nb; i++) for (let j = 0; j < nc; j++) {
+          const f = [];
+          for (const [di, dj] of [[0, 0], [1, 0], [1, 1], [0, 1]]) {
+            const p = [0, 0, 0];
+            p[a] = sign * h[a]; p[b] = -h[b] + s[b] * (i + di) / nb; p[c] = -h[c] + s[c] * (j + dj) / nc;
+            f.push(V.length); V.push(p);
+          }
+          const n = [0, 0, 0]; n[a] = sign;
+          F.push(f); N.push(n);
+        }
+    }
+    const E = [], C = [];
+    for (const x of [-1, 1]) for (const y of [-1, 1]) for (const z of [-1, 1]) C.push([x * h[0], y * h[1], z * h[2]]);
+    for (let i = 0; i < 8; i++) for (let j = i + 1; j < 8; j++) {
+      const d = sub(C[j], C[i]);
+      if ((d[0] !== 0) + (d[1] !== 0) + (d[2] !== 0) !== 1) continue;
+      const n = Math.max(1, Math.ceil(Math.hypot(d[0], d[1], d[2]) / STEP - 1e-9));
+      for (let k = 0; k < n; k++) E.push([add(C[i], mul(d, k / n)), add(C[i], mul(d, (k + 1) / n))]);
+    }
+    return {vertices: V, faces: F, normals: N, edges: E};
   }
   function cylMesh(r, len, seg) {
     const V = [], F = [], N = [], top = [], bot = [];
@@ -576,9 +639,14 @@ _JS = r"""
   const mid = mul(add(lo, hi), 0.5), radius = 0.5 * Math.hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
   const FOV = 40 * Math.PI / 180;
   const cam = {};
-  function resetView() {
-    // The PNG's oblique view direction (azimuth -58 deg, elevation 24 deg), so both pictures start alike.
-    cam.yaw = -58 * Math.PI / 180; cam.pitch = 24 * Math.PI / 180; cam.center = mid.slice();
+  const deg = Math.PI / 180, PITCH_MAX = Math.PI / 2 - 1e-3;   // short of the pole, where "up" is undefined
+  // Named views (yaw, pitch): the first is the PNG's oblique view (azimuth -58, elevation 24), so both pictures
+  // start alike; "top" puts x right and y up, "front" looks along +y, "side" along -x.
+  const VIEWS = {oblique: [-58, 24], top: [-90, 90], front: [-90, 0], side: [0, 0]};
+  function resetView(name) {
+    const v = VIEWS[name || "oblique"];
+    cam.yaw = v[0] * deg; cam.pitch = Math.max(-PITCH_MAX, Math.min(PITCH_MAX, v[1] * deg));
+    cam.center = mid.slice();
     cam.dist = 0.8 * radius / Math.sin(FOV / 2);
   }
   resetView();
@@ -620,10 +688,15 @@ _JS = r"""
   }
   function seg(a, b, color, lw, opts) {
     opts = opts || {};
-    const pa = project(a), pb = project(b);
-    if (pa[2] < NEAR || pb[2] < NEAR) return;
-    items.push({t: 1, a: pa, b: pb, depth: opts.top ? -1e9 : 0.5 * (pa[2] + pb[2]) - 0.01, color, lw,
-                dash: opts.dash || null});
+    // Long segments are cut into pieces for the same reason faces are tiled; dashed ones are not, since each
+    // piece would restart its dash pattern.
+    const d = sub(b, a), n = opts.dash || opts.top ? 1 : Math.max(1, Math.ceil(Math.hypot(...d) / STEP));
+    for (let k = 0; k < n; k++) {
+      const pa = project(add(a, mul(d, k / n))), pb = project(add(a, mul(d, (k + 1) / n)));
+      if (pa[2] < NEAR || pb[2] < NEAR) continue;
+      items.push({t: 1, a: pa, b: pb, depth: opts.top ? -1e9 : 0.5 * (pa[2] + pb[2]) - 0.002, color, lw,
+                  dash: opts.dash || null});
+    }
   }
   function dotMark(p, color, r, opts) {
     opts = opts || {};
@@ -689,8 +762,10 @@ _JS = r"""
     const floor = items; items = under;
 
     if (show.obstacles)
-      for (const o of obstacleMeshes)
-        mesh(o.mesh, o.pose, rgb("#7f93ad"), 0.2, {twoSided: true, stroke: "rgba(60,75,95,0.55)", lw: 1});
+      for (const o of obstacleMeshes) {
+        mesh(o.mesh, o.pose, rgb("#7f93ad"), 0.2, {twoSided: true, stroke: "none"});
+        for (const [a, b] of o.mesh.edges) seg(xf(o.pose, a), xf(o.pose, b), "rgba(60,75,95,0.6)", 1);
+      }
     mesh(baseMesh, S.base.pose, rgb("#3c3c3c"), 1.0, {});
     const L = 0.09 * radius;
     seg([0, 0, 0], [L, 0, 0], "#d62728", 2.5); seg([0, 0, 0], [0, L, 0], "#2ca02c", 2.5);
@@ -711,7 +786,8 @@ _JS = r"""
       const dim = selected !== "all" && selected !== "anim" && selected !== i;
       const col = dim ? "rgba(150,150,150,0.8)" : t.color;
       arrow(t.position, t.axis, aLen, col);
-      dotMark(t.position, col, 5.5, {shape: t.reached ? "o" : "x", label: t.label,
+      // Targets on top of everything: the tool ends on its target and would otherwise hide the marker it meets.
+      dotMark(t.position, col, 5.5, {shape: t.reached ? "o" : "x", label: t.label, top: true,
                                       labelColor: dim ? "#999" : darker(targetRGB[i], 0.7)});
     });
     return floor;
@@ -725,7 +801,7 @@ _JS = r"""
     }
     // On a wide window the scene is centred in the space right of the panel, which would otherwise hide part of it.
     const pr = $("panel").getBoundingClientRect().right;
-    const free = w - pr > 0.55 * w ? w - pr : w;
+    const free = w - pr > 0.4 * w ? w - pr : w;
     W = w; H = h; CX = w - free / 2; focal = 0.5 * Math.min(free, h) / Math.tan(FOV / 2);
     ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
     ctx.clearRect(0, 0, w, h);
@@ -740,7 +816,7 @@ _JS = r"""
         for (let i = 1; i < it.pts.length; i++) ctx.lineTo(it.pts[i][0], it.pts[i][1]);
         ctx.closePath();
         ctx.fillStyle = it.fill; ctx.fill();
-        ctx.strokeStyle = it.stroke; ctx.lineWidth = it.lw; ctx.stroke();
+        if (it.stroke !== "none") { ctx.strokeStyle = it.stroke; ctx.lineWidth = it.lw; ctx.stroke(); }
       } else if (it.t === 1) {
         line(it);
       } else if (it.t === 2) {
@@ -754,8 +830,10 @@ _JS = r"""
           ctx.arc(x, y, r, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
         }
         if (it.label) {
+          // A white halo keeps the label legible over a module of its own colour.
           ctx.font = "bold 12px system-ui, sans-serif"; ctx.fillStyle = it.labelColor || "#222";
-          ctx.fillText(it.label, x + r + 3, y - r - 2);
+          ctx.strokeStyle = "rgba(255,255,255,0.9)"; ctx.lineWidth = 3;
+          ctx.strokeText(it.label, x + r + 3, y - r - 2); ctx.fillText(it.label, x + r + 3, y - r - 2);
         }
       } else {
         ctx.beginPath(); ctx.moveTo(it.pts[0][0], it.pts[0][1]);
@@ -815,6 +893,12 @@ _JS = r"""
     });
     table.append(tr);
   });
+  for (const name of Object.keys(VIEWS)) {
+    const b = document.createElement("button");
+    b.textContent = name;
+    b.onclick = () => { resetView(name); redraw(); };
+    $("views").append(b);
+  }
   for (const key of ["shapes", "skeleton", "xray", "obstacles"])
     $("cb-" + key).onchange = e => { show[key] = e.target.checked; redraw(); };
 
@@ -870,7 +954,7 @@ _JS = r"""
       cam.center = add(cam.center, add(mul(b.r, -dx * s), mul(b.u, dy * s)));
     } else {
       cam.yaw -= dx * 0.008;
-      cam.pitch = Math.max(-1.5, Math.min(1.5, cam.pitch + dy * 0.008));   // short of the poles: z stays up
+      cam.pitch = Math.max(-PITCH_MAX, Math.min(PITCH_MAX, cam.pitch + dy * 0.008));
     }
     redraw();
   });
@@ -879,7 +963,12 @@ _JS = r"""
   cv.addEventListener("pointercancel", release);
   cv.addEventListener("wheel", e => {
     e.preventDefault();
-    cam.dist = Math.max(0.05 * radius, Math.min(20 * radius, cam.dist * Math.exp(e.deltaY * 0.0012)));
+    const d = Math.max(0.05 * radius, Math.min(20 * radius, cam.dist * Math.exp(e.deltaY * 0.0012)));
+    // Zoom about the point under the cursor (in the plane through the orbit centre), as CAD viewers do.
+    const rect = cv.getBoundingClientRect(), b = basis(), s = cam.dist / focal;
+    const off = add(mul(b.r, (e.clientX - rect.left - CX) * s), mul(b.u, -(e.clientY - rect.top - H / 2) * s));
+    cam.center = add(cam.center, mul(off, 1 - d / cam.dist));
+    cam.dist = d;
     redraw();
   }, {passive: false});
   cv.addEventListener("dblclick", () => { resetView(); redraw(); });
@@ -890,6 +979,17 @@ _JS = r"""
     else if (e.key === " " && frames.length) { e.preventDefault(); play(); }
   });
   window.addEventListener("resize", redraw);
+  // A URL fragment picks the starting state, e.g. robot.html#T2, #frame=30 or #all&view=top: links that open on
+  // the configuration under discussion, and headless screenshots of any of them (also &zoom=2&center=x,y,z).
   select("all");
+  for (const part of location.hash.slice(1).split("&")) {
+    const [k, v] = part.split("=");
+    const m = /^T(\d+)$/.exec(k);
+    if (m && +m[1] >= 1 && +m[1] <= S.targets.length) select(+m[1] - 1);
+    else if (k === "frame" && frames.length) { select("anim"); showFrame(+v || 0); }
+    else if (k === "view" && VIEWS[v]) resetView(v);
+    else if (k === "zoom" && +v > 0) cam.dist /= +v;
+    else if (k === "center" && v && v.split(",").length === 3) cam.center = v.split(",").map(Number);
+  }
 })();
 """

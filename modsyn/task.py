@@ -72,7 +72,8 @@ class Target:
         norm = np.linalg.norm(n)
         if norm < 1e-9:
             raise TaskError("axis", "zero vector has no direction")
-        n = n / norm
+        if abs(norm - 1.0) > 1e-12:  # an axis that is already unit is kept bit for bit, so save/load round trips
+            n = n / norm
         p.setflags(write=False)
         n.setflags(write=False)
         object.__setattr__(self, "position", p)

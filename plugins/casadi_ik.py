@@ -49,52 +49,79 @@ class CasadiIK:
         self.count = 0
 
     def evaluate(self, robot, task, previous=None) -> Evaluation:
-        self.count += 1
-        chain = robot.chain
-        n, jm = chain.n_joints, _j_max(chain.n_joints)
-        targets = task.target_array
-        nt = len(targets)
-        R = self.restarts or task.restarts
-        w_axis = task.eps_p / np.sqrt(2 * task.eps_n)  # a tolerance-sized axis error weighs like eps_p
-        rng = np.random.default_rng([self.seed, *robot.arrangement.indices])
-        checker = robot.collision_checker_for(task)
+        return self.evaluate_many([(robot, task)])[0]
 
-        # stage 1: pose only, every open target x restart in one call; targets drop out once a restart reaches
-        # them without collision, so most of the batch stops after the first check
-        P = np.repeat(cc.problem_params(chain.fixed, chain.lower, chain.upper, targets, jm, w_axis=w_axis), R, axis=1)
-        X = np.zeros((jm + 1 + P.shape[0], nt * R))
-        X[:n] = rng.uniform(chain.lower[:, None], chain.upper[:, None], (n, nt * R))
-        X[jm] = cc.LAMBDA0
-        X[jm + 1:] = P
-        results: list[TargetResult] = [None] * nt  # type: ignore[list-item]
-        open_targets = list(range(nt))
-        done = 0
-        while open_targets and done < self.iterations:
+    def evaluate_many(self, pairs) -> list[Evaluation]:
+        """Evaluate several (robot, task) pairs in the same batched calls (the DQN's training episodes)."""
+        self.count += len(pairs)
+        jm = _j_max(max(robot.n_joints for robot, _ in pairs))
+        items, P_cols, X_cols = [], [], []  # an item is one (pair, target); it owns R consecutive columns
+        for k, (robot, task) in enumerate(pairs):
+            chain, n = robot.chain, robot.n_joints
+            R = self.restarts or task.restarts
+            targets = task.target_array
+            P = cc.problem_params(chain.fixed, chain.lower, chain.upper, targets, jm, w_axis=self._w_axis(task))
+            rng = np.random.default_rng([self.seed, *robot.arrangement.indices])
+            Q = np.zeros((jm, len(targets) * R))
+            Q[:n] = rng.uniform(chain.lower[:, None], chain.upper[:, None], (n, len(targets) * R))
+            for i in range(len(targets)):
+                start = sum(c.shape[1] for c in X_cols) + i * R
+                items.append((k, i, np.arange(start, start + R)))
+            P_cols.append(np.repeat(P, R, axis=1))
+            X_cols.append(Q)
+        X = np.vstack([np.hstack(X_cols), np.full((1, sum(c.shape[1] for c in X_cols)), cc.LAMBDA0),
+                       np.hstack(P_cols)])
+        checkers = [robot.collision_checker_for(task) for robot, task in pairs]
+        results: dict = {}
+
+        def pick(item, Xs):
+            k, i, _ = item
+            robot, task = pairs[k]
+            return self._pick(robot, checkers[k], task, task.target_array[i], Xs[:robot.n_joints].T)
+
+        # stage 1: pose only; items drop out once a restart reaches their target without collision
+        open_items, done = list(items), 0
+        while open_items and done < self.iterations:
             chunk = min(self.check_every, self.iterations - done)
-            cols = np.concatenate([np.arange(i * R, (i + 1) * R) for i in open_targets])
+            cols = np.concatenate([it[2] for it in open_items])
             X[:, cols] = self._run(jm, 0, False, chunk, X[:, cols])
             done += chunk
-            for i in open_targets:
-                results[i] = self._pick(robot, checker, task, targets[i], X[:n, i * R:(i + 1) * R].T)
-            open_targets = [i for i in open_targets if not results[i].reached]
+            for it in open_items:
+                results[it[:2]] = pick(it, X[:, it[2]])
+            open_items = [it for it in open_items if not results[it[:2]].reached]
 
-        # stage 2: collision-aware refinement of the pose solutions that reach their target but collide
-        retry = [i for i in open_targets if results[i].failure == "collision" and n > 0]
+        # stage 2: collision-aware refinement of the closest pose solutions of targets whose solutions all collide
+        retry = [it for it in open_items if results[it[:2]].failure == "collision" and pairs[it[0]][0].n_joints > 0]
         if retry:
-            K = min(self.collision_restarts, R)
-            starts = np.hstack([X[:jm, self._closest(robot, task, targets[i], X[:n, i * R:(i + 1) * R], K) + i * R]
-                                for i in retry])
-            boxes = self._nearby_boxes(robot, task.obstacles, starts[:n].T)
-            nb = next(b for b in BOX_BUCKETS if b >= len(boxes))
-            P2 = cc.problem_params(chain.fixed, chain.lower, chain.upper, targets[retry], jm, boxes, nb, w_axis,
-                                   np.full(n + 1, self.body_radius))
-            X2 = np.vstack([starts, np.full((1, starts.shape[1]), cc.LAMBDA0), np.repeat(P2, K, axis=1)])
+            starts, P2_cols, near = [], [], []
+            for k, i, cols in retry:
+                robot, task = pairs[k]
+                K = min(self.collision_restarts, len(cols))
+                best = cols[self._closest(robot, task, task.target_array[i], X[:robot.n_joints, cols], K)]
+                starts.append(best)
+                near.append(self._nearby_boxes(robot, task.obstacles, X[:robot.n_joints, best].T))
+            nb = next(b for b in BOX_BUCKETS if b >= max(len(b_) for b_ in near))
+            for (k, i, cols), best, boxes in zip(retry, starts, near):
+                robot, task = pairs[k]
+                chain = robot.chain
+                P2 = cc.problem_params(chain.fixed, chain.lower, chain.upper, task.target_array[i:i + 1], jm, boxes,
+                                       nb, self._w_axis(task), np.full(robot.n_joints + 1, self.body_radius))
+                P2_cols.append(np.repeat(P2, len(best), axis=1))
+            X2 = np.vstack([X[:jm, np.concatenate(starts)], np.full((1, sum(map(len, starts))), cc.LAMBDA0),
+                            np.hstack(P2_cols)])
             X2 = self._run(jm, nb, True, self.collision_iterations, X2)
-            for k, i in enumerate(retry):
-                again = self._pick(robot, checker, task, targets[i], X2[:n, k * K:(k + 1) * K].T)
-                if again.reached or again.penetration < results[i].penetration:
-                    results[i] = again
-        return Evaluation(robot.arrangement, results, task.cost(robot.arrangement), (self.name,))
+            offset = 0
+            for it, best in zip(retry, starts):
+                again = pick(it, X2[:, offset:offset + len(best)])
+                offset += len(best)
+                if again.reached or again.penetration < results[it[:2]].penetration:
+                    results[it[:2]] = again
+        return [Evaluation(robot.arrangement, [results[(k, i)] for i in range(len(task.targets))],
+                           task.cost(robot.arrangement), (self.name,)) for k, (robot, task) in enumerate(pairs)]
+
+    @staticmethod
+    def _w_axis(task) -> float:
+        return task.eps_p / np.sqrt(2 * task.eps_n)  # a tolerance-sized axis error weighs like eps_p
 
     @staticmethod
     def _run(jm, nb, collisions, iterations, X) -> np.ndarray:

@@ -27,20 +27,21 @@ from modsyn.task import Box, Target, Task
 REDUCED_11 = ["base-up", "base-side", "X5-9", "link-0.25", "link-0.50-twist", "bracket-light-right", "tool"]
 REDUCED_16 = ["base-up", "base-side", "X5-9", "X8-16", "link-0.50", "bracket-light-right", "tool"]
 
-# name: (catalogue, modules, n_max, arrangement that makes the targets, joint-angle seed, boxes, payload, evaluators)
+# name: (catalogue, modules, n_max, arrangement that makes the targets, joint-angle seed, boxes, payload, evaluators,
+#        least |y| of a target)
 TASKS = {
     # far targets: the short arms fail the length check
     "reach": ("hebi-11", REDUCED_11, 8,
               "base-up > X5-9 > bracket-light-right > X5-9 > link-0.50-twist > X5-9 > link-0.25 > tool",
-              3, (), 0.0, ("casadi-ik",)),
+              3, (), 0.0, ("casadi-ik",), 0.0),
     # a table just under the base: every base-side mount puts its first actuator into it
     "table": ("hebi-11", REDUCED_11, 8,
               "base-up > X5-9 > bracket-light-right > X5-9 > link-0.50-twist > X5-9 > tool",
-              5, (Box((0.0, 0.0, -0.06), (0.6, 0.6, 0.1)),), 0.0, ("casadi-ik",)),
-    # a payload held to the side of a horizontal first axis: X5-9 there is overloaded
+              5, (Box((0.0, 0.0, -0.06), (0.6, 0.6, 0.1)),), 0.0, ("casadi-ik",), 0.0),
+    # a payload held far to the side of a horizontal first axis (x): an X5-9 there is overloaded
     "torque": ("hebi-16-torque", REDUCED_16, 8,
-               "base-side > X8-16 > link-0.50 > X5-9 > bracket-light-right > X5-9 > tool",
-               11, (), 0.6, ("casadi-ik", "torque")),
+               "base-side > X8-16 > link-0.50 > X5-9 > link-0.50 > X5-9 > tool",
+               11, (), 1.5, ("casadi-ik", "torque"), 0.6),
 }
 N_TARGETS = 3
 
@@ -73,8 +74,9 @@ def stack_for(names) -> EvaluatorStack:
     return EvaluatorStack([reg.evaluator(n) for n in names])
 
 
-def _fk_targets(arrangement, seed, boxes, n=N_TARGETS):
-    """Targets at random collision-free configurations of `arrangement` (obstacles included), tips apart."""
+def _fk_targets(arrangement, seed, boxes, payload=0.0, lateral=0.0, n=N_TARGETS):
+    """Targets at random configurations of `arrangement` that are free of collision (obstacles included) and within
+    its torque limits, tips apart and at least `lateral` from the xz plane."""
     robot = Robot(arrangement)
     checker = robot.collision_checker(boxes)
     lo, hi = robot.chain.lower, robot.chain.upper
@@ -85,6 +87,10 @@ def _fk_targets(arrangement, seed, boxes, n=N_TARGETS):
         if checker.collides(q):
             continue
         T = robot.fk(q)
+        if abs(T[1, 3]) < lateral:
+            continue
+        if np.any(np.abs(robot.gravity_torques(q, payload)) > robot.chain.peak_torque):
+            continue
         if any(np.linalg.norm(T[:3, 3] - t.position) < 0.1 for t in targets):
             continue
         if any(b.contains(T[:3, 3]) for b in boxes):
@@ -98,9 +104,9 @@ def _fk_targets(arrangement, seed, boxes, n=N_TARGETS):
 @lru_cache(maxsize=None)
 def small_task_setup(name: str):
     """(module_set, task, evaluator names) without the brute force."""
-    set_name, modules, n_max, maker, seed, boxes, payload, evaluators = TASKS[name]
+    set_name, modules, n_max, maker, seed, boxes, payload, evaluators, lateral = TASKS[name]
     ms = registry().module_set(set_name).subset(modules, name=f"{set_name}-{name}", n_max=n_max)
-    targets = _fk_targets(Arrangement.parse(ms, maker), seed, boxes)
+    targets = _fk_targets(Arrangement.parse(ms, maker), seed, boxes, payload, lateral)
     task = Task(targets, boxes=boxes, payload=payload, name=f"small-{name}", module_set=ms.name)
     return ms, task, evaluators
 
