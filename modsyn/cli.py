@@ -220,9 +220,6 @@ def evaluate(task_file, set_name, arrangement_text, evaluators, options, out):
                f"targets, cost {ev.cost:.4f}, {seconds * 1e3:.0f} ms -> {path}")
 
 
-if __name__ == "__main__":
-    main()
-
 
 # -- search ----------------------------------------------------------------------------------------------------------
 def default_heuristic(reg, module_set) -> str:
@@ -354,3 +351,7 @@ def train(set_name, heuristic, episodes, minutes, resume, seed, options, out):
     click.echo(f"trained {summary['episodes']} episodes in {summary['wall_seconds'] / 60:.1f} min; best validation "
                f"{best['found']}/{best['of']} sets solved, {best['evaluations_to_first']:.1f} evaluations to first "
                f"(at {best['episodes']} episodes) -> {out}/best.pt")
+
+
+if __name__ == "__main__":
+    main()

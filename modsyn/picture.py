@@ -10,7 +10,6 @@ from __future__ import annotations
 import html
 import json
 import math
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +36,8 @@ SORT_STEP = 0.1                # m: longest polygon side the painter's sorts see
 def _revolution(profile, segments: int):
     """A convex surface of revolution about z from a (radius, z) profile running bottom to top.
 
-    Returns vertices, polygons (vertex index lists) and outward unit normals. A profile step from or to radius zero
-    at constant z becomes one flat cap polygon rather than a fan of slivers: cleaner edges in both renderers.
+    Returns vertices and polygons (vertex index lists). A profile step from or to radius zero at constant z becomes
+    one flat cap polygon rather than a fan of slivers: cleaner edges in both renderers.
     """
     ang = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
     ring = np.stack([np.cos(ang), np.sin(ang)], axis=1)
@@ -184,7 +183,6 @@ class _Posed:
         model, chain = robot.model, robot.chain
         pin.framesForwardKinematics(model, data, q)
         body = [data.oMi[j].homogeneous.copy() for j in range(model.njoints)]
-        self.q = q
         self.shapes = [body[ps.body] @ ps.pose for ps in chain.shapes]
         self.joints = body[1:]
         self.tip = data.oMf[robot.tip_frame].homogeneous.copy()
@@ -253,6 +251,8 @@ def scene(evaluation, task, paths=None, title=None) -> dict:
         q = np.asarray(res.joint_angles, dtype=float).reshape(-1)
         if q.shape != (n,):
             raise ValueError(f"target {i + 1}: {q.size} joint angles for an arm with {n} joints")
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"target {i + 1}: joint angles must be finite, got {q.tolist()}")
         color = TARGET_COLORS[i % len(TARGET_COLORS)]
         targets.append({"label": f"T{i + 1}", "position": [_f(v) for v in tg.position],
                         "axis": [_f(v) for v in tg.axis], "reached": bool(res.reached),
@@ -322,10 +322,25 @@ def _summary(sc: dict) -> str:
 
 def _target_line(t: dict) -> str:
     state = "reached" if t["reached"] else f"NOT reached ({t['failure']})"
-    return f"{t['label']} {state}, error {1000 * t['position_error']:.1f} mm / {t['axis_error_deg']:.1f}\u00b0"
+    pen = f", penetration {1000 * t['penetration']:.1f} mm" if t["penetration"] > 0 else ""
+    return (f"{t['label']} {state}, error {1000 * t['position_error']:.1f} mm / {t['axis_error_deg']:.1f}\u00b0"
+            + pen)
 
 
 # -- PNG -------------------------------------------------------------------------------------------------------------
+def _wrap_arrangement(names, width: int) -> list[str]:
+    """The arrangement string broken only between modules, each broken line ending in ">" so it reads on."""
+    lines, cur = [], ""
+    for k, name in enumerate(names):
+        piece = name if k == 0 else f" > {name}"
+        if cur and len(cur) + len(piece) > width:
+            lines.append(cur + " >")
+            cur = name
+        else:
+            cur += piece
+    return lines + [cur]
+
+
 def _rgb(hex_color: str) -> np.ndarray:
     return np.array([int(hex_color[i:i + 2], 16) / 255 for i in (1, 3, 5)])
 
@@ -381,7 +396,8 @@ def robot_png(evaluation, task, path, title=None) -> Path:
 
     fig = Figure(figsize=(15, 8.2), dpi=100)
     FigureCanvasAgg(fig)
-    head_lines = len(textwrap.wrap(sc["arrangement"], 150, break_on_hyphens=False))
+    arr_lines = _wrap_arrangement(sc["modules"], 165)
+    head_lines = len(arr_lines)
     n_legend = len(sc["targets"]) + (1 if sc["obstacles"] else 0) + 1
     ncol = min(n_legend, 4)
     bottom = 0.05 + 0.03 * math.ceil(n_legend / ncol)
@@ -427,9 +443,10 @@ def robot_png(evaluation, task, path, title=None) -> Path:
                 ax.plot([p[0], p[0]], [p[1], p[1]], [p[2], floor], color=t["color"], alpha=0.55, lw=0.8,
                         ls=(0, (1, 2)), zorder=0.5)
                 ax.scatter(p[0], p[1], floor, s=10, color=t["color"], alpha=0.5, depthshade=False, zorder=0.5)
-        # World triad at the base: x red, y green, z blue, the ROS convention.
+        # World triad at the base: x red, y green, z blue, the ROS convention; long enough to clear the first
+        # actuator, which sits on the origin.
         for axis, col in zip(np.eye(3), ("#d62728", "#2ca02c", "#1f77b4")):
-            e = axis * 0.6 * arrow
+            e = axis * max(0.6 * arrow, 0.12)
             ax.plot([0, e[0]], [0, e[1]], [0, e[2]], color=col, lw=2.0, zorder=3)
         # Lines and markers above the polygons: the skeleton and targets are the facts the viewer checks first.
         for c, t in zip(sc["configs"], sc["targets"]):
@@ -438,10 +455,11 @@ def robot_png(evaluation, task, path, title=None) -> Path:
                          ls="-" if t["reached"] else (0, (4, 2.5)), alpha=1.0 if t["reached"] else 0.75, zorder=4)
             ax.plot(S[:, 0], S[:, 1], S[:, 2], **style)
             J = np.array(c["joints"]).reshape(-1, 6)
-            for j in J:                                 # each joint's axis, through its origin
-                e0, e1 = j[:3] - 0.25 * arrow * j[3:], j[:3] + 0.5 * arrow * j[3:]
-                ax.plot(*np.stack([e0, e1]).T, color="#222222", lw=0.9, alpha=style["alpha"], zorder=4)
             if len(J):
+                # Each joint's axis as a short stub through its origin, the way kinematic diagrams draw them.
+                stubs = np.stack([J[:, :3] - 0.25 * arrow * J[:, 3:], J[:, :3] + 0.5 * arrow * J[:, 3:]], axis=1)
+                ax.add_collection3d(Line3DCollection(stubs, colors=[(0.13, 0.13, 0.13, style["alpha"])],
+                                                     linewidths=0.9, zorder=4))
                 ax.scatter(J[:, 0], J[:, 1], J[:, 2], s=9, color="white", edgecolors=style["color"],
                            linewidths=0.8, depthshade=False, zorder=5, alpha=style["alpha"])
             if not t["reached"]:
@@ -455,11 +473,9 @@ def robot_png(evaluation, task, path, title=None) -> Path:
             ax.text(*(p + np.array([0.03, 0.03, 0.04]) * half), t["label"], fontsize=9, fontweight="bold",
                     color=_mix(t["color"], -0.3), zorder=8)
 
-    head = sc["title"]
-    arr_lines = textwrap.wrap(sc["arrangement"], 150, break_on_hyphens=False)
-    fig.suptitle(head, fontsize=14, fontweight="bold", y=0.985)
+    fig.suptitle(sc["title"], fontsize=14, fontweight="bold", y=0.985)
     fig.text(0.5, 0.935, "\n".join(arr_lines + [_summary(sc)]), ha="center", va="top", fontsize=10,
-             family="DejaVu Sans Mono" if len(arr_lines) == 1 else None)
+             family="monospace")
     handles = [Line2D([], [], color=t["color"], lw=2.2, ls="-" if t["reached"] else "--",
                       marker="o" if t["reached"] else "X", markeredgecolor="black", markersize=7,
                       label=_target_line(t)) for t in sc["targets"]]
@@ -767,7 +783,7 @@ _JS = r"""
         for (const [a, b] of o.mesh.edges) seg(xf(o.pose, a), xf(o.pose, b), "rgba(60,75,95,0.6)", 1);
       }
     mesh(baseMesh, S.base.pose, rgb("#3c3c3c"), 1.0, {});
-    const L = 0.09 * radius;
+    const L = Math.max(0.09 * radius, 0.12);   // world triad, clear of the first actuator on the origin
     seg([0, 0, 0], [L, 0, 0], "#d62728", 2.5); seg([0, 0, 0], [0, L, 0], "#2ca02c", 2.5);
     seg([0, 0, 0], [0, 0, L], "#1f77b4", 2.5);
 
@@ -853,7 +869,12 @@ _JS = r"""
   $("title").textContent = S.title;
   $("arr").textContent = S.arrangement;
   const st = $("stats");
-  const span = (text, cls) => { const e = document.createElement("span"); e.textContent = text; if (cls) e.className = cls; return e; };
+  const span = (text, cls) => {
+    const e = document.createElement("span");
+    e.textContent = text;
+    if (cls) e.className = cls;
+    return e;
+  };
   st.append(span(`cost ${S.cost.toFixed(3)} (${S.n_joints} joint${S.n_joints === 1 ? "" : "s"}, ` +
                  `${S.mass.toFixed(2)} kg) \u00b7 `),
             span(S.feasible ? "feasible" : "not feasible", S.feasible ? "good" : "bad"),

@@ -1,9 +1,16 @@
 """`exhaustive`: pruned exhaustive search after Althoff et al. (2019).
 
-Complete arrangements are enumerated cheapest first by a uniform-cost search over the module tree (a heap keyed on
-the partial arrangement's cost w_J N_J + w_M M; module masses and the weights are non-negative, so a child never costs
-less than its parent and complete robots leave the heap in order of cost). Because of that order the first feasible
-robot is optimal, and the search stops there unless told to go on.
+Complete arrangements are enumerated cheapest first by a uniform-cost search over the module tree: a heap of partial
+arrangements keyed on their cost w_J N_J + w_M M. Module masses and the weights are non-negative, so a child never
+costs less than its parent and complete robots leave the heap in order of cost; the first feasible one is therefore
+optimal, and the search stops there unless told to go on.
+
+By default (`order=bound`) a partial arrangement is keyed on a lower bound of the cost of its cheapest completion
+that can pass the length check (its cost plus the least cost any valid completion adding enough reach must add).
+Complete robots still leave the heap in exactly the order of cost (the key never exceeds the cost of any completion
+that is not pruned), but the cheap short prefixes, which with n_max = 16 can always be extended to enough reach and
+so are never pruned themselves, wait in the heap until robots of that cost are due instead of flooding it: on far
+targets the plain key spends its whole budget expanding them. `order=cost` is the plain key.
 
 Before any IK, three cheap checks discard arrangements that cannot be feasible. Each is a necessary condition of
 feasibility under the evaluators of the stack, so no feasible robot is ever pruned:
@@ -15,10 +22,16 @@ feasibility under the evaluators of the stack, so no feasible robot is ever prun
   touches an obstacle, every configuration collides. Known as soon as the first actuator is placed, so it prunes
   subtrees too.
 - torque (only with the `torque` evaluator in the stack): a lower bound on the static torque of the first joint,
-  valid for every configuration that puts the tip within eps_p of a target. See `Pruner.torque_bound`.
+  valid for every configuration that puts the tip within eps_p of a target (`Pruner.torque_bound`). Complete
+  arrangements only: appending modules can lower the bound (more distal offset loosens every term), so a partial
+  arrangement's bound says nothing about its completions.
+
+`pruned[check]` counts the complete arrangements a check removed, a pruned subtree counting all its completions;
+`pruned_nodes[check]` counts the search-tree nodes it cut.
 """
 from __future__ import annotations
 
+import bisect
 import heapq
 import math
 from functools import lru_cache
@@ -33,17 +46,32 @@ from modsyn.robot import coal_shape
 
 GRAVITY = 9.81  # pinocchio's default, which the torque evaluator uses
 CHECKS = ("length", "base", "torque")
+ORDERS = ("bound", "cost")
+# geometric slack in favour of keeping a robot, so that rounding never decides a check against a feasible one
+SLACK = 1e-9
+
+
+def _translation(T) -> np.ndarray:
+    return np.asarray(T[:3, 3], dtype=float)
 
 
 class Pruner:
-    """The necessary checks of one task, catalogue and evaluator stack. `reason(arrangement)` names the first check
-    an arrangement (partial or complete) fails, or None; for a partial one, failing means every completion fails."""
+    """The necessary checks of one task, catalogue and evaluator stack.
+
+    `reason(arrangement)` names the first check an arrangement (partial or complete) fails, or None, computed from
+    the core's definitions (`Chain.of`); for a partial one, failing means every completion fails. `expand(indices)`
+    is what the search runs: the same decisions for the children of a node that passed, computed incrementally.
+    """
 
     def __init__(self, task, module_set, evaluator_names=(), torque_margin: float = 1.0):
         self.task = task
         self.ms = ms = module_set
         self.mats = [m.transform.matrix for m in ms.modules]
-        self.offsets = np.array([np.linalg.norm(M[:3, 3]) for M in self.mats])
+        self.rot = [M[:3, :3].copy() for M in self.mats]
+        self.trans = [M[:3, 3].copy() for M in self.mats]
+        self.offsets = np.array([np.linalg.norm(t) for t in self.trans])
+        self.step_cost = [task.w_joints * float(ms.is_actuator[i]) + task.w_mass * m.mass
+                          for i, m in enumerate(ms.modules)]
         self.targets = task.target_array[:, :3]
         self.far = float(np.max(np.linalg.norm(self.targets, axis=1)))
         self.use_torque = "torque" in tuple(evaluator_names)
@@ -53,14 +81,17 @@ class Pruner:
             tf = coal.Transform3s()
             tf.setTranslation(np.asarray(b.center, dtype=float))
             self.obstacles.append((coal.Box(*b.size), tf))
+        self.shapes = [[(coal_shape(s), s.origin.matrix) for s in m.shapes] for m in ms.modules]
         self._count = lru_cache(maxsize=None)(self._count_uncached)
-        self._extra = lru_cache(maxsize=None)(self._extra_uncached)
+        self._frontier = lru_cache(maxsize=None)(self._frontier_uncached)
 
     # -- the subtree below a node, by dynamic programming over (last module, length) -------------------------------
-    def _next(self, last: int, length: int) -> np.ndarray:
+    def next_modules(self, last: int | None, length: int) -> np.ndarray:
         """Indices valid after `last` at position `length`: the rule of `Arrangement.valid_next`, without building
         arrangements."""
         ms = self.ms
+        if last is None:
+            return np.flatnonzero(ms.is_base)
         if length >= ms.n_max or ms.is_end_effector[last]:
             return np.zeros(0, dtype=int)
         mask = ms.follows[last] & ~ms.is_base
@@ -71,14 +102,26 @@ class Pruner:
     def _count_uncached(self, last: int, length: int) -> int:
         if self.ms.is_end_effector[last]:
             return 1
-        return sum(self._count(int(j), length + 1) for j in self._next(last, length))
+        return sum(self._count(int(j), length + 1) for j in self.next_modules(last, length))
 
-    def _extra_uncached(self, last: int, length: int) -> float:
-        """The largest sum of module offsets a valid completion can append (-inf when none completes)."""
+    def _frontier_uncached(self, last: int, length: int):
+        """The completions of a node ending in `last` at `length` modules as the Pareto front of (module offsets
+        they append, cost they add): two ascending lists, so the cheapest completion appending at least r of offset
+        is the first entry with offset >= r. Empty when no completion exists."""
         if self.ms.is_end_effector[last]:
-            return 0.0
-        return max((self.offsets[j] + self._extra(int(j), length + 1) for j in self._next(last, length)),
-                   default=-math.inf)
+            return (0.0,), (0.0,)
+        pairs = []
+        for j in self.next_modules(last, length):
+            j = int(j)
+            offs, costs = self._frontier(j, length + 1)
+            pairs.extend((o + self.offsets[j], c + self.step_cost[j]) for o, c in zip(offs, costs))
+        pairs.sort(key=lambda p: (p[1], -p[0]))
+        offs, costs = [], []
+        for o, c in pairs:
+            if not offs or o > offs[-1]:
+                offs.append(o)
+                costs.append(c)
+        return tuple(offs), tuple(costs)
 
     def completions(self, arrangement: Arrangement) -> int:
         """How many complete arrangements start with `arrangement` (itself included when complete)."""
@@ -87,7 +130,17 @@ class Pruner:
             return sum(self._count(int(b), 1) for b in np.flatnonzero(self.ms.is_base))
         return self._count(idx[-1], len(idx))
 
-    # -- the checks ------------------------------------------------------------------------------------------------
+    def max_extra_reach(self, last: int, length: int) -> float:
+        offs = self._frontier(last, length)[0]
+        return offs[-1] if offs else -math.inf
+
+    def least_extra_cost(self, last: int, length: int, reach_needed: float) -> float:
+        """A lower bound on the cost a completion must add to append at least `reach_needed` of offset."""
+        offs, costs = self._frontier(last, length)
+        k = bisect.bisect_left(offs, reach_needed - SLACK)
+        return costs[k] if k < len(offs) else math.inf
+
+    # -- the checks, from the core's definitions -------------------------------------------------------------------
     def reach(self, indices) -> float:
         """`Chain.of(arrangement).reach` from cached module matrices: each joint closes a segment whose offset is
         the norm of the product of the fixed transforms since the previous joint."""
@@ -106,35 +159,26 @@ class Pruner:
         idx = arrangement.indices
         if not idx:
             return math.inf
-        return self.reach(idx) + self._extra(idx[-1], len(idx))
+        return Chain.of(arrangement).reach + self.max_extra_reach(idx[-1], len(idx))
 
     def length_ok(self, arrangement: Arrangement) -> bool:
-        # |p_tip| <= reach for every configuration, and a reached target has |p - p_tip| <= eps_p
-        return self.reach_bound(arrangement) + self.task.eps_p >= self.far
+        # |p_tip| <= reach in every configuration, and a reached target has |p - p_tip| <= eps_p
+        return self.reach_bound(arrangement) + self.task.eps_p + SLACK >= self.far
 
-    def body0_collides(self, arrangement: Arrangement, only_last: bool = True) -> bool:
-        """Whether a body-0 shape of the arrangement (every shape up to and including the first actuator) touches
-        an obstacle. Body 0 is fixed to the world, so its shape poses are the same in every configuration; with
-        `only_last`, only the last module's shapes are checked (its parent's were checked when it was made)."""
-        if not self.obstacles or not arrangement.indices:
+    def _shape_collides(self, shape, pose) -> bool:
+        tf = coal.Transform3s()
+        tf.setRotation(np.array(pose[:3, :3]))
+        tf.setTranslation(np.array(pose[:3, 3]))
+        return any(coal.collide(shape, tf, box, btf, coal.CollisionRequest(), coal.CollisionResult())
+                   for box, btf in self.obstacles)
+
+    def body0_collides(self, arrangement: Arrangement) -> bool:
+        """Whether a shape on body 0 (every module up to and including the first actuator) touches an obstacle.
+        Body 0 is fixed to the world, so its shapes are where they are in every configuration."""
+        if not self.obstacles:
             return False
-        ms, idx = self.ms, arrangement.indices
-        first_joint = next((k for k, i in enumerate(idx) if ms.is_actuator[i]), None)
-        last = len(idx) - 1
-        if first_joint is not None and first_joint < last and only_last:
-            return False  # the last module is on a moving body
-        chain = Chain.of(arrangement)
-        for ps in chain.shapes:
-            if ps.body != 0 or (only_last and ps.module != last):
-                continue
-            shape = coal_shape(ps.shape)
-            tf = coal.Transform3s()
-            tf.setRotation(np.array(ps.pose[:3, :3]))
-            tf.setTranslation(np.array(ps.pose[:3, 3]))
-            for box, btf in self.obstacles:
-                if coal.collide(shape, tf, box, btf, coal.CollisionRequest(), coal.CollisionResult()):
-                    return True
-        return False
+        return any(ps.body == 0 and self._shape_collides(coal_shape(ps.shape), ps.pose)
+                   for ps in Chain.of(arrangement).shapes)
 
     def torque_bound(self, arrangement: Arrangement) -> np.ndarray:
         """For each target, a lower bound (Nm) on |tau_1|, the static torque of the first joint, over every
@@ -177,7 +221,7 @@ class Pruner:
                 continue
             com = np.asarray(m.com, dtype=float)
             masses.append(m.mass)
-            R.append(float(np.linalg.norm(self.mats[i][:3, 3] - com)) + after[k])
+            R.append(float(np.linalg.norm(self.trans[i] - com)) + after[k])
             D.append(before[k] + float(np.linalg.norm(com)))
         if self.task.payload > 0:
             masses.append(self.task.payload)
@@ -186,8 +230,8 @@ class Pruner:
         if not masses:
             return out
         masses, R, D = np.array(masses), np.array(R), np.array(D)
-        lever = np.abs((self.targets - origin) @ w)  # per target
-        terms = np.maximum(lever[:, None] - wn * (self.task.eps_p + R[None, :]), -wn * D[None, :])
+        lever = np.abs((self.targets - origin) @ w)
+        terms = np.maximum(lever[:, None] - wn * (self.task.eps_p + SLACK + R[None, :]), -wn * D[None, :])
         return GRAVITY * (terms * masses[None, :]).sum(axis=1)
 
     def torque_ok(self, arrangement: Arrangement) -> bool:
@@ -199,19 +243,61 @@ class Pruner:
         limit = self.ms.modules[first].joint.peak_torque * self.torque_margin
         if not math.isfinite(limit):
             return True
-        # a relative slack keeps rounding in the bound from ever deciding against a robot exactly at its limit
+        # relative slack: rounding in the bound must never decide against a robot exactly at its limit
         return bool(np.all(self.torque_bound(arrangement) <= limit * (1 + 1e-9)))
 
-    def reason(self, arrangement: Arrangement, incremental: bool = False) -> str | None:
-        """The first check `arrangement` fails (length, base, torque), or None. With `incremental`, the base check
-        looks only at the last module, as the search does when its parent has passed."""
+    def reason(self, arrangement: Arrangement) -> str | None:
+        """The first check `arrangement` fails (length, base, torque), or None."""
         if not self.length_ok(arrangement):
             return "length"
-        if self.body0_collides(arrangement, only_last=incremental):
+        if self.body0_collides(arrangement):
             return "base"
         if arrangement.complete and not self.torque_ok(arrangement):
             return "torque"
         return None
+
+    # -- the search's incremental form -----------------------------------------------------------------------------
+    def expand(self, indices: tuple[int, ...]):
+        """For each child of a node that passed the checks: (child indices, its cost, a lower bound on the cost of
+        its cheapest completion that passes the length check, the check it fails or None). Walks the node's chain
+        once, then each child in O(1), and builds no arrangement except for the torque check of complete children.
+        """
+        ms, task = self.ms, self.task
+        closed, R, t = 0.0, np.eye(3), np.zeros(3)  # closed segments' offsets; the open segment's pose
+        n_joints, mass, on_body0 = 0, 0, True
+        for i in indices:
+            t = R @ self.trans[i] + t
+            R = R @ self.rot[i]
+            mass += ms.modules[i].mass
+            if ms.is_actuator[i]:
+                n_joints += 1
+                on_body0 = False
+                closed += float(np.linalg.norm(t))
+                R, t = np.eye(3), np.zeros(3)
+        length = len(indices)
+        last = indices[-1] if indices else None
+        for j in self.next_modules(last, length):
+            j = int(j)
+            child = indices + (j,)
+            # same sums, same order as Arrangement.cost: the complete robots' keys are their exact costs
+            cost = task.w_joints * (n_joints + int(ms.is_actuator[j])) + task.w_mass * (mass + ms.modules[j].mass)
+            reach = closed + float(np.linalg.norm(R @ self.trans[j] + t))
+            needed = self.far - task.eps_p - reach
+            extra = self.least_extra_cost(j, length + 1, needed)
+            if not math.isfinite(extra):
+                yield child, cost, math.inf, "length"
+                continue
+            if on_body0 and self.obstacles:
+                # the open segment's pose is module j's input frame in the world while no joint precedes it
+                T_in = np.eye(4)
+                T_in[:3, :3], T_in[:3, 3] = R, t
+                if any(self._shape_collides(shape, T_in @ origin) for shape, origin in self.shapes[j]):
+                    yield child, cost, math.inf, "base"
+                    continue
+            if ms.is_end_effector[j] and self.use_torque and not self.torque_ok(Arrangement(ms, child)):
+                yield child, cost, math.inf, "torque"
+                continue
+            yield child, cost, cost + extra, None
 
 
 class Exhaustive:
@@ -221,12 +307,18 @@ class Exhaustive:
     options = {
         "stop_at_first": (True, "stop at the first feasible robot, which is optimal in this order; false: go on "
                                 "through every arrangement until the budget"),
+        "order": ("bound", "heap key of a partial arrangement: bound (its cost plus the least cost a completion "
+                           "with enough reach adds) | cost (its own cost); complete robots come in cost order "
+                           "either way"),
     }
 
-    def __init__(self, registry=None, stop_at_first=True):
+    def __init__(self, registry=None, stop_at_first=True, order="bound"):
         if isinstance(stop_at_first, str):
             stop_at_first = stop_at_first.strip().lower() not in ("0", "false", "no", "off")
         self.stop_at_first = bool(stop_at_first)
+        if order not in ORDERS:
+            raise ValueError(f"exhaustive: order must be one of {', '.join(ORDERS)}, got {order!r}")
+        self.order = order
         self.pruned = {c: 0 for c in CHECKS}
         self.pruned_nodes = {c: 0 for c in CHECKS}
 
@@ -239,8 +331,9 @@ class Exhaustive:
 
     def run(self, ctx):
         ms, task = ctx.module_set, ctx.task
-        names = tuple(getattr(ctx.evaluator, "names", ()))
-        pruner = Pruner(task, ms, names, self._torque_margin(ctx.evaluator))
+        if task.w_joints < 0 or task.w_mass < 0:
+            raise ValueError("exhaustive: cost order needs non-negative weights")
+        pruner = Pruner(task, ms, tuple(getattr(ctx.evaluator, "names", ())), self._torque_margin(ctx.evaluator))
         self.pruner = pruner
         self.pruned = {c: 0 for c in CHECKS}
         self.pruned_nodes = {c: 0 for c in CHECKS}
@@ -249,27 +342,27 @@ class Exhaustive:
         ctx.stats["pruned"] = self.pruned  # the same dicts, so the counts stay current while the search runs
         ctx.stats["pruned_nodes"] = self.pruned_nodes
 
-        # entries (cost, length, indices): ties in cost go to the shorter, then the lexicographically smaller
-        # arrangement, so the order is the same on every run
+        # entries (key, length, indices): ties go to the shorter, then the lexicographically smaller arrangement,
+        # so the order is the same on every run
         heap = [(0.0, 0, ())]
         while heap:
             _, _, idx = heapq.heappop(heap)
-            node = Arrangement(ms, idx)
-            if node.complete:
-                ev = ctx.evaluate(node)
+            if idx and ms.is_end_effector[idx[-1]]:
+                ev = ctx.evaluate(Arrangement(ms, idx))
                 yield ev
                 if ev.feasible and self.stop_at_first:
                     return
                 continue
-            for child in node.children():
-                why = pruner.reason(child, incremental=True)
+            for child, cost, bound, why in pruner.expand(idx):
                 if why is not None:
-                    self.pruned[why] += pruner.completions(child)
+                    self.pruned[why] += pruner._count(child[-1], len(child))
                     self.pruned_nodes[why] += 1
                     continue
-                heapq.heappush(heap, (task.cost(child), len(child), child.indices))
-            # a node whose children were all pruned asks the budget too, so a long run of cheap pruning still
-            # stops on time
+                # a hair below the bound: its sums run in another order than the completions' own costs
+                key = bound - 1e-12 if self.order == "bound" and len(child) and not ms.is_end_effector[child[-1]] \
+                    else cost
+                heapq.heappush(heap, (key, len(child), child))
+            # expanding asks the budget too, so a long stretch of pruning without evaluations still stops on time
             yield None
 
 

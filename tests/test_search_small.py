@@ -87,6 +87,42 @@ def test_pruning_never_removes_a_feasible_robot(name):
     assert any(r == EXERCISES[name] for r in reasons.values())
 
 
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_incremental_checks_agree_with_the_definitions(name):
+    """What the search computes per child equals `reason()` from `Chain.of`, at every node of the tree that passed."""
+    ms, task, _, evaluations = st.small_task(name)
+    pruner = Pruner(task, ms, st.small_task_setup(name)[2])
+    nodes = {p.indices for a in evaluations for p in prefixes(a)} | {()}
+    checked = 0
+    for idx in nodes:
+        if idx and (ms.is_end_effector[idx[-1]] or pruner.reason(Arrangement(ms, idx)) is not None):
+            continue
+        for child, cost, bound, why in pruner.expand(idx):
+            a = Arrangement(ms, child)
+            assert why == pruner.reason(a), a
+            assert cost == task.cost(a)
+            if why is None:
+                # the key bounds the cost of every completion that passes the checks
+                passing = [task.cost(b) for b in evaluations if b.indices[:len(child)] == child and
+                           not any(pruner.reason(p) for p in prefixes(b))]
+                assert all(bound <= c + 1e-12 for c in passing)
+                if a.complete:
+                    assert bound == cost
+            checked += 1
+    assert checked > 50
+
+
+def test_both_heap_orders_evaluate_the_same_robots_below_the_optimum():
+    _, _, optimum, _ = st.small_task("torque")
+    runs = {}
+    for order in ("bound", "cost"):
+        result, ctx = run("torque", Exhaustive(order=order), Budget(evaluations=10_000))
+        assert result.best.cost == pytest.approx(optimum, abs=1e-12)
+        runs[order] = [a for a, ev in ctx.cache.items() if ev.cost < optimum - 1e-12]
+    assert set(runs["bound"]) == set(runs["cost"])
+    assert [a.cost(0.025, 0.1) for a in runs["bound"]] == sorted(a.cost(0.025, 0.1) for a in runs["bound"])
+
+
 def test_prune_counts_add_up_over_a_full_enumeration():
     ms, _, _, evaluations = st.small_task("table")
     searcher = Exhaustive(stop_at_first=False)
@@ -104,7 +140,7 @@ def test_base_check_agrees_with_the_collision_checker():
     pruner = Pruner(task, ms)
     rng = np.random.default_rng(0)
     for a in evaluations:
-        if pruner.body0_collides(a, only_last=False):
+        if pruner.body0_collides(a):
             checker = Robot(a).collision_checker(task.obstacles)
             for q in [np.zeros(a.n_joints)] + [rng.uniform(-np.pi, np.pi, a.n_joints) for _ in range(3)]:
                 assert checker.collides(q)
