@@ -70,7 +70,7 @@ class Arrangement:
 
     def __eq__(self, other) -> bool:
         return isinstance(other, Arrangement) and self.indices == other.indices and \
-            self.module_set.name == other.module_set.name
+            (self.module_set is other.module_set or self.module_set.key == other.module_set.key)
 
     def __hash__(self) -> int:
         return hash((self.module_set.name, self.indices))

@@ -52,7 +52,12 @@ class ModuleSet:
             raise ValueError(f"module set {name}: n_max must be at least 3, got {n_max}")
 
     def __hash__(self):
-        return hash((self.name, self.names, self.n_max))
+        return hash(self.key)
+
+    @cached_property
+    def key(self) -> tuple:
+        """What makes two catalogues the same: name, modules in order, n_max."""
+        return (self.name, self.names, self.n_max)
 
     # -- lookups ---------------------------------------------------------------------------------------------------
     def __len__(self) -> int:

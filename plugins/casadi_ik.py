@@ -10,6 +10,8 @@ All targets x restarts of a robot are solved as one batched CasADi call:
 """
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pinocchio as pin
 
@@ -32,7 +34,7 @@ class CasadiIK:
         "check_every": (8, "pose-stage iterations between checks (reached targets stop iterating)"),
         "collision_iterations": (20, "LM iterations of the collision-aware stage"),
         "restarts": (None, "random restarts per target (default: the task's `restarts`, 16)"),
-        "seed": (0, "seed of the restarts (combined with the arrangement, so results do not depend on order)"),
+        "seed": (0, "seed of the restarts (combined with the module names, so results do not depend on order)"),
         "collision_restarts": (8, "restarts per target refined by the collision-aware stage (the closest ones)"),
         "body_radius": (0.04, "radius of the IK-time collision points along each body (m)"),
     }
@@ -61,7 +63,8 @@ class CasadiIK:
             R = self.restarts or task.restarts
             targets = task.target_array
             P = cc.problem_params(chain.fixed, chain.lower, chain.upper, targets, jm, w_axis=self._w_axis(task))
-            rng = np.random.default_rng([self.seed, *robot.arrangement.indices])
+            # seeded by module names, so a robot gets the same restarts whichever catalogue it comes from
+            rng = np.random.default_rng([self.seed, zlib.crc32(str(robot.arrangement).encode())])
             Q = np.zeros((jm, len(targets) * R))
             Q[:n] = rng.uniform(chain.lower[:, None], chain.upper[:, None], (n, len(targets) * R))
             for i in range(len(targets)):

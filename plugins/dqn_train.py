@@ -55,7 +55,8 @@ class Config:
     w_mass: float = 0.1
     hidden: int = 256
     channels: int = 8
-    validation_tasks: int = 6
+    validation_count: int = 6
+    validation_targets: int = 10
     validation_seed: int = 2020
     validation_evaluations: int = 20  # budget of each validation search
     validate_every: int = 5_000       # episodes
@@ -203,6 +204,28 @@ def reached_pose_targets(robot, task, q_list, torque: bool):
     return out
 
 
+def hindsight_tasks(robot, task, evaluation, rng, cfg: Config, n_obstacles: int, torque: bool) -> list[Task]:
+    """Single-target tasks that `robot` provably reaches (collision-free, torque within limits, target voxel free):
+    HER, the pose a failed robot did reach in the episode's own obstacles; and FK augmentation, the tip poses of
+    random joint angles in freshly drawn obstacle grids."""
+    out = []
+    if robot.n_joints == 0:
+        return out
+    if cfg.her and not evaluation.feasible:
+        q = evaluation.targets[0].joint_angles
+        out += [Task((t,), task.grid, w_joints=task.w_joints, w_mass=task.w_mass)
+                for t, _ in reached_pose_targets(robot, task, [q], torque)]
+    base_voxel = Grid().voxel_of(np.zeros(3))
+    for _ in range(cfg.fk_targets):
+        q = rng.uniform(robot.chain.lower, robot.chain.upper)
+        tip = robot.fk(q)[:3, 3]
+        grid = random_grid(rng, n_obstacles, {base_voxel, Grid().voxel_of(tip)})
+        probe = Task((Target(tip, [0, 0, 1]),), grid)
+        out += [Task((t,), grid, w_joints=task.w_joints, w_mass=task.w_mass)
+                for t, _ in reached_pose_targets(robot, probe, [q], torque)]
+    return out
+
+
 def validate(heuristic, ms, stack_factory, tasks, evaluations: int):
     """The graph search on the validation tasks: (sets solved, mean evaluations to first, mean seconds to first)."""
     found, evals, secs = 0, [], []
@@ -221,22 +244,27 @@ def _BEST_FIRST():
 
 
 # -- training -----------------------------------------------------------------------------------------------------
-def train(module_set: str = "hebi-11", out: str | Path = "dqn-run", episodes: int | None = None,
+def train(module_set="hebi-11", out: str | Path = "dqn-run", episodes: int | None = None,
           minutes: float | None = None, resume: bool = False, seed: int = 0, progress: bool = True,
-          **overrides) -> dict:
+          validation_tasks: list | None = None, **overrides) -> dict:
+    """Train for `module_set` (a name or a ModuleSet) into `out`; returns the summary written to training.json.
+
+    `validation_tasks` replaces the generated validation set (e.g. tasks known to be feasible for a small set)."""
     import torch
     from tqdm import tqdm
 
     from modsyn.registry import registry
     from modsyn_plugins.dqn import DQNHeuristic, build_network, masked, save_checkpoint
 
-    cfg = Config(module_set=module_set, seed=seed, minutes=minutes, **overrides)
+    ms = module_set if not isinstance(module_set, str) else None
+    cfg = Config(module_set=module_set if ms is None else ms.name, seed=seed, minutes=minutes, **overrides)
     if episodes is not None:
         cfg.episodes = episodes
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     reg = registry()
-    ms = reg.module_set(cfg.module_set)
+    if ms is None:
+        ms = reg.module_set(cfg.module_set)
     torque = cfg.torque if cfg.torque is not None else "torque" in ms.name
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(1)  # small networks: threads cost more than they give, and IK wants the other core
@@ -272,8 +300,8 @@ def train(module_set: str = "hebi-11", out: str | Path = "dqn-run", episodes: in
 
     heuristic = DQNHeuristic.with_network(net, ms)
     val_rng = np.random.default_rng(cfg.validation_seed)
-    val_tasks = [random_task(val_rng, 10, cfg.max_obstacles, name=f"validation-{i}")
-                 for i in range(cfg.validation_tasks)]
+    val_tasks = validation_tasks or [random_task(val_rng, cfg.validation_targets, cfg.max_obstacles,
+                                                 name=f"validation-{i}") for i in range(cfg.validation_count)]
 
     def checkpoint(path, extra=None):
         save_checkpoint(path, net, config_blob, {"stats": stats, **(extra or {})})
@@ -350,19 +378,8 @@ def train(module_set: str = "hebi-11", out: str | Path = "dqn-run", episodes: in
             buffer.add(seq, task.target_array[0], task.occupancy(), terminal)
             returns.append(terminal - scale * tables.penalty[list(seq)].sum())
         for (robot, task), ev in zip(pairs, results):
-            seq = robot.arrangement.indices
-            extra = []
-            if cfg.her and not ev.feasible and robot.n_joints:
-                extra += [(task, t) for t, _ in reached_pose_targets(robot, task, [ev.targets[0].joint_angles],
-                                                                      torque)]
-            for _ in range(cfg.fk_targets if robot.n_joints else 0):
-                q = rng.uniform(robot.chain.lower, robot.chain.upper)
-                tip = robot.fk(q)[:3, 3]
-                g_task = Task((Target(tip, [0, 0, 1]),), random_grid(rng, n_obstacles, {Grid().voxel_of(np.zeros(3)),
-                                                                                         Grid().voxel_of(tip)}))
-                extra += [(g_task, t) for t, _ in reached_pose_targets(robot, g_task, [q], torque)]
-            for g_task, t in extra:
-                buffer.add(seq, t.vector, g_task.occupancy(), 1.0)
+            for g_task in hindsight_tasks(robot, task, ev, rng, cfg, n_obstacles, torque):
+                buffer.add(robot.arrangement.indices, g_task.target_array[0], g_task.occupancy(), 1.0)
         stats["episodes"] += len(seqs)
         bar.update(len(seqs))
 

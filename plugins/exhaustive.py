@@ -51,10 +51,6 @@ ORDERS = ("bound", "cost")
 SLACK = 1e-9
 
 
-def _translation(T) -> np.ndarray:
-    return np.asarray(T[:3, 3], dtype=float)
-
-
 class Pruner:
     """The necessary checks of one task, catalogue and evaluator stack.
 

@@ -148,9 +148,11 @@ class Genetic:
         self.generation, stale = 0, 0
         while True:
             fitness = np.empty(P)
+            robots = []
             new = 0
             for k in range(P):
                 a = self.decode(ms, genes[k])
+                robots.append(a)
                 if not a.complete:
                     fitness[k] = self._incomplete_penalty(a, task)
                     yield None
@@ -171,7 +173,16 @@ class Genetic:
             if self.patience is not None and stale >= self.patience:
                 return
             order = np.argsort(fitness, kind="stable")
-            elites = genes[order[:n_elite]]
+            # many genes decode to one robot; elites of distinct robots keep the parents from collapsing onto the
+            # best one (copies only fill in when the population holds too few distinct robots)
+            first, seen = [], set()
+            for k in order:
+                if robots[k] not in seen:
+                    seen.add(robots[k])
+                    first.append(k)
+            taken = set(first)
+            chosen = (first + [k for k in order if k not in taken])[:n_elite]
+            elites = genes[chosen]
             genes = np.vstack([elites, self._breed(rng, elites, P - n_elite)])
 
 
