@@ -170,17 +170,20 @@ class Task:
         return tuple(self.grid.voxel_box(v) for v in self.grid.occupied) + self.boxes
 
     def occupancy(self) -> np.ndarray:
-        """The grid the DQN sees: occupied voxels plus every voxel a box overlaps."""
+        """The grid the DQN sees: the occupied voxels, plus every voxel whose centre lies inside a box.
+
+        Sampling at voxel centres keeps a thin shelf board from blacking out the whole layer of voxels it crosses,
+        targets included (in training, target voxels are always free); the boxes stay exact for collision checks."""
         g = self.grid
         occ = np.zeros(g.shape, dtype=np.float32)
         for v in g.occupied:
             occ[v] = 1.0
-        for b in self.boxes:
-            lo = np.floor((b.center - b.size / 2 - g.origin) / g.voxel_size).astype(int)
-            hi = np.ceil((b.center + b.size / 2 - g.origin) / g.voxel_size).astype(int)
-            lo = np.clip(lo, 0, g.shape)
-            hi = np.clip(hi, 0, g.shape)
-            occ[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = 1.0
+        if self.boxes:
+            centres = g.origin + (np.stack(np.meshgrid(*[np.arange(n) for n in g.shape], indexing="ij"), -1)
+                                  + 0.5) * g.voxel_size
+            for b in self.boxes:
+                inside = np.all(np.abs(centres - b.center) <= b.size / 2, axis=-1)
+                occ[inside] = 1.0
         return occ
 
     @property

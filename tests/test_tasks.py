@@ -197,13 +197,15 @@ def test_save_load_round_trip(tmp_path, fmt):
     assert Task.load(other).to_dict() == t.to_dict()
 
 
-def test_occupancy_includes_voxelised_boxes():
+def test_occupancy_marks_voxels_whose_centre_a_box_holds():
     t = Task.from_dict({"targets": [{"position": [0.5, 0.5, 0.5], "axis": [0, 0, 1]}],
                         "obstacles": {"grid": {"occupied": [[0, 0, 0]]},
-                                      "boxes": [{"center": [0.0, 0.0, 0.3], "size": [0.1, 0.1, 0.1]}]}})
+                                      "boxes": [{"center": [0.0, 0.0, 0.3], "size": [0.1, 0.1, 0.2]},
+                                                {"center": [0.5, 0.0, 0.05], "size": [0.3, 0.3, 0.02]}]}})
     occ = t.occupancy()
     assert occ.shape == (5, 5, 5)
-    # the box spans [-0.05, 0.05]^2 x [0.25, 0.35]: x, y voxel 2 ([-0.125, 0.125]), z voxel 3 ([0.125, 0.375])
+    # voxel (i, j, k) has its centre at -0.625 + 0.25 (i + 0.5): voxel (2, 2, 3) at (0, 0, 0.25), inside the first
+    # box (z in [0.2, 0.4]); the thin board (z in [0.04, 0.06]) holds no voxel centre (those are at z = 0, 0.25)
     expected = np.zeros((5, 5, 5))
     expected[0, 0, 0] = 1
     expected[2, 2, 3] = 1
