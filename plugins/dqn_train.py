@@ -3,7 +3,9 @@
 Each iteration: sample a batch of episodes (a random target and obstacle grid each), build one arrangement per
 episode by Boltzmann exploration over the masked Q-values, evaluate all finished robots in one batched IK call, store
 the episodes, add hindsight (HER) and FK-augmented copies whose targets the robot provably reaches, then take double-DQN
-gradient steps on transitions sampled from the replay buffer. Every so often the whole graph search (best-first + this
+gradient steps on transitions sampled from the replay buffer (each target at least the return its episode actually
+got: in this deterministic environment that return is a lower bound of Q*, so a reached target informs every
+earlier step at once instead of one step per target-network update). Every so often the whole graph search (best-first + this
 network) runs on fixed validation tasks; its score picks the checkpoint kept.
 
 Rewards (eq. 7-8), gamma = 1: adding module m gives -scale * (w_J N_J(m) + w_M M(m)); the end-effector adds
@@ -50,6 +52,7 @@ class Config:
     curriculum_episodes: int = 20_000
     max_obstacles: int = 10
     her: bool = True
+    lower_bound: bool = True          # targets are at least the return the stored episode got (see step 4)
     fk_targets: int = 2              # FK-augmented targets per finished robot
     w_joints: float = 0.025
     w_mass: float = 0.1
@@ -58,7 +61,8 @@ class Config:
     validation_count: int = 6
     validation_targets: int = 10
     validation_seed: int = 2020
-    validation_evaluations: int = 20  # budget of each validation search
+    validation_evaluations: int = 20  # budget of each validation search: evaluations ...
+    validation_seconds: float = 10.0  # ... and time (a poor network may expand many nodes between evaluations)
     validate_every: int = 5_000       # episodes
     checkpoint_every: int = 2_000     # episodes
     torque: bool | None = None        # torque evaluator in the loop (default: when the set's name says so)
@@ -226,11 +230,11 @@ def hindsight_tasks(robot, task, evaluation, rng, cfg: Config, n_obstacles: int,
     return out
 
 
-def validate(heuristic, ms, stack_factory, tasks, evaluations: int):
+def validate(heuristic, ms, stack_factory, tasks, evaluations: int, seconds: float):
     """The graph search on the validation tasks: (sets solved, mean evaluations to first, mean seconds to first)."""
     found, evals, secs = 0, [], []
     for task in tasks:
-        res = search(task, ms, _BEST_FIRST(), stack_factory(), heuristic, Budget(evaluations=evaluations))
+        res = search(task, ms, _BEST_FIRST(), stack_factory(), heuristic, Budget(seconds, evaluations))
         if res.first_feasible:
             found += 1
             evals.append(res.first_feasible.evaluations)
@@ -315,7 +319,8 @@ def train(module_set="hebi-11", out: str | Path = "dqn-run", episodes: int | Non
 
     def run_validation():
         net.eval()
-        found, ev, sec = validate(heuristic, ms, make_stack, val_tasks, cfg.validation_evaluations)
+        found, ev, sec = validate(heuristic, ms, make_stack, val_tasks, cfg.validation_evaluations,
+                                  cfg.validation_seconds)
         net.train()
         score = (found, -ev)
         record = {"episodes": stats["episodes"], "found": found, "of": len(val_tasks),
@@ -392,6 +397,11 @@ def train(module_set="hebi-11", out: str | Path = "dqn-run", episodes: int | Non
                 action = seq[np.arange(len(e)), t]
                 last_step = t == L - 1
                 reward = -scale * tables.penalty[action] + np.where(last_step, buffer.reach[e], 0.0)
+
+                def episode_return(seq, L, t):
+                    steps = np.arange(seq.shape[1])[None, :]
+                    later = (steps >= t[:, None]) & (steps < L[:, None])
+                    return buffer.reach[e] - scale * (tables.penalty[np.maximum(seq, 0)] * later).sum(1)
                 tgt = torch.from_numpy(buffer.targets[e])
                 grid = torch.from_numpy(buffer.grids[e].reshape(-1, 5, 5, 5).astype(np.float32))
                 q = net(torch.from_numpy(tables.one_hot(seq, t)), tgt, grid)
@@ -403,6 +413,10 @@ def train(module_set="hebi-11", out: str | Path = "dqn-run", episodes: int | Non
                     bootstrap = target_net(nxt, tgt, grid).gather(1, choice).squeeze(1)
                     bootstrap = torch.where(torch.from_numpy(last_step) | ~mask.any(1), 0.0, bootstrap)
                     y = torch.from_numpy(reward.astype(np.float32)) + bootstrap
+                    if cfg.lower_bound:
+                        # the environment is deterministic, so the return the stored episode actually got from
+                        # (s, a) on is a lower bound of Q*(s, a): it carries the terminal reward to the root at once
+                        y = torch.maximum(y, torch.from_numpy(episode_return(seq, L, t).astype(np.float32)))
                 loss = torch.nn.functional.smooth_l1_loss(q_sa, y)
                 optimizer.zero_grad()
                 loss.backward()
