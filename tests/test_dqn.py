@@ -137,3 +137,23 @@ def test_resume_after_kill_reaches_the_same_episode_count(tmp_path):
     assert blob["config"]["modules"] == list(registry().module_set("hebi-11").names)
     episodes = [int(r.split(",")[0]) for r in (out / "log.csv").read_text().splitlines()[1:]]
     assert episodes == sorted(episodes) and episodes[-1] == summary["episodes"]
+
+
+def test_a_minute_of_training_beats_the_untrained_network(tmp_path):
+    """On a reduced catalogue and single-target tasks, ~3000 episodes lift graph-search success (3 evaluations)."""
+    reg = registry()
+    ms = reg.module_set("hebi-11").subset(["base-up", "base-side", "X5-9", "link-0.25", "link-0.50",
+                                           "link-0.50-twist", "bracket-light-right", "tool"], name="hebi-mini",
+                                          n_max=12)
+    rng = np.random.default_rng(11)
+    tasks = [dqn_train.random_task(rng, 1, 0, name=f"validation-{i}") for i in range(10)]
+    summary = dqn_train.train(ms, tmp_path / "run", episodes=3000, progress=False, validation_tasks=tasks,
+                              validation_evaluations=3, validation_seconds=30, validate_every=1500,
+                              curriculum_episodes=1000, temperature_episodes=2000, max_obstacles=0)
+    untrained = summary["validations"][0]
+    assert untrained["episodes"] == 0
+    best = summary["best_validation"]
+    assert best["found"] > untrained["found"], summary["validations"]
+    # the kept checkpoint is the one validation chose, and it loads for the reduced set
+    net, blob = load_network(tmp_path / "run" / "best.pt", ms)
+    assert blob["stats"]["best_validation"]["episodes"] == best["episodes"]
