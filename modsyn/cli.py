@@ -353,5 +353,46 @@ def train(set_name, heuristic, episodes, minutes, resume, seed, options, out):
                f"(at {best['episodes']} episodes) -> {out}/best.pt")
 
 
+# -- benchmark -------------------------------------------------------------------------------------------------------
+@main.command("bench")
+@click.option("--set", "set_names", multiple=True,
+              help="module set, repeatable or comma-separated (default: hebi-11 and hebi-16-torque)")
+@click.option("--methods", "methods", multiple=True,
+              help="SEARCHER+HEURISTIC (best-first+dqn) or SEARCHER (genetic), repeatable or comma-separated "
+                   "(default per set: the protocol's; dqn only where trained weights exist)")
+@click.option("--sets", "sets_dir", type=click.Path(file_okay=False), help="directory of task files")
+@click.option("--generate", nargs=2, type=int, metavar="SEED COUNT",
+              help="generate COUNT protocol task sets from SEED into OUT/tasks")
+@click.option("--budget", type=float, help="search seconds per run (default 300 unless --max-evaluations is given)")
+@click.option("--max-evaluations", type=int, help="complete robots evaluated per run at most")
+@click.option("--workers", type=int, help="parallel worker processes (default: one per core)")
+@click.option("--ray", "ray_address", metavar="ADDRESS",
+              help="run on a Ray cluster (ray.init(address=...)); `local` starts one here with --workers CPUs")
+@click.option("--seed", type=int, default=0, show_default=True, help="search seed of every run")
+@click.option("--progress/--no-progress", default=True, show_default=True, help="progress bar on stderr")
+@click.option("--out", type=click.Path(file_okay=False), required=True,
+              help="benchmark directory: runs/, runs.csv, table.md, plots; re-run to resume")
+@friendly
+def bench(set_names, methods, sets_dir, generate, budget, max_evaluations, workers, ray_address, seed, progress,
+          out):
+    """The paper's comparison benchmark (Table 1): every method on every task set with the same budget."""
+    from .bench import generate_sets, run_benchmark, task_files_in
+    from .search import Budget
+    if bool(sets_dir) == bool(generate):
+        raise UsageFailure("give the task sets: --sets DIR or --generate SEED COUNT (one of them)")
+    task_files = generate_sets(out, *generate) if generate else task_files_in(sets_dir)
+    if budget is None and max_evaluations is None:
+        budget = 300.0
+    summary = run_benchmark(out, task_files, set_names, methods, Budget(budget, max_evaluations), seed, workers,
+                            ray_address, progress, log=lambda m: click.echo(m, err=True))
+    click.echo(f"{summary.total} runs: {summary.ran} run now, {summary.skipped} already done"
+               + (f", {len(summary.failures)} failed" if summary.failures else "")
+               + f" -> {Path(out) / 'table.md'}")
+    if summary.failures:
+        label, error = summary.failures[0]
+        raise UsageFailure(f"{len(summary.failures)} run(s) failed (first: {label}: {error}); the others are "
+                           f"written, re-run the same command to retry the failed ones")
+
+
 if __name__ == "__main__":
     main()

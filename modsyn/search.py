@@ -162,6 +162,10 @@ class SearchResult:
 def search(task: Task, module_set: ModuleSet, searcher, evaluator: EvaluatorStack, heuristic, budget: Budget,
            seed: int = 0, on_event: Callable[[Event], None] | None = None,
            on_progress: Callable[[SearchContext], None] | None = None) -> SearchResult:
+    # one-time set-up (loading networks, building and compiling functions) is not search time
+    for part in [*evaluator.evaluators, heuristic]:
+        if hasattr(part, "prepare"):
+            part.prepare(module_set, task)
     ctx = SearchContext(task, module_set, evaluator, heuristic, budget, seed, on_event)
     try:
         for _ in searcher.run(ctx):

@@ -50,6 +50,16 @@ class CasadiIK:
         self.body_radius = float(body_radius)
         self.count = 0
 
+    def prepare(self, module_set, task) -> None:
+        """Build (and on a new machine compile) the CasADi steps this task can need, before any clock starts."""
+        jm = _j_max(0)  # the common size; arms of more than 7 joints build theirs when they come
+        cc.batched_solver(jm, 0, False, self.check_every, 1)
+        n_boxes = len(task.obstacles)
+        for nb in BOX_BUCKETS:
+            cc.batched_solver(jm, nb, True, self.collision_iterations, 1)
+            if nb >= n_boxes:
+                break
+
     def evaluate(self, robot, task, previous=None) -> Evaluation:
         return self.evaluate_many([(robot, task)])[0]
 

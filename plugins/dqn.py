@@ -133,6 +133,9 @@ class DQNHeuristic:
             self._nets[key] = load_network(path, module_set)[0]
         return self._nets[key]
 
+    def prepare(self, module_set, task) -> None:
+        self.network(module_set)
+
     def q_values(self, arrangement, task) -> np.ndarray:
         """Masked Q-values (N_T x N_m) of appending each module to `arrangement`, one row per target."""
         torch = _torch()

@@ -46,6 +46,9 @@ class HaNLP:
         table = _reach_table(arrangement.module_set)
         return float(table[arrangement.module_set.n_max - len(arrangement), arrangement.indices[-1]])
 
+    def prepare(self, module_set, task) -> None:
+        cc.batched_solver(7, 0, False, self.iterations, 1)
+
     def distances(self, children, task) -> np.ndarray:
         """d[child, target]: closest approach of each child's distal frame to each target."""
         targets = task.target_array

@@ -1,0 +1,346 @@
+"""`modsyn bench` end to end on tiny tasks: every run written once with its history, the report agrees with the runs,
+a resumed benchmark does only what is missing, and a local Ray cluster gives the same runs as the process pool.
+
+The runs use an evaluation budget, so what they find does not depend on how fast the machine is; only the timing
+columns may differ between two benchmarks.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from modsyn import Arrangement, Robot, Task
+from modsyn.cli import main
+from modsyn.evaluation import EvaluatorStack
+from modsyn.registry import registry
+
+from conftest import fk_targets
+
+# cheap arms, so that uniform-cost search reaches them within the budget; their cost bounds the optimum
+ARMS = {"fk0": "base-up > X5-9 > link-0.50 > X5-9 > tool",
+        "fk1": "base-side > X5-9 > link-0.25 > X5-9 > tool",
+        "fk2": "base-up > X5-9 > bracket-light-right > X5-9 > link-0.25 > tool"}
+METHODS = ["best-first+none", "genetic"]
+EVALS = 60
+# what an evaluation budget makes independent of speed
+STABLE = ["set", "method", "task", "found", "first_evaluations", "first_cost", "best_cost", "evaluations",
+          "stopped_by"]
+PAPER = "paper (i5 + GTX 1050, 5 min budget)"
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def bench(tasks, out, *extra):
+    return invoke("bench", "--set", "hebi-11", "--methods", ",".join(METHODS), "--sets", tasks,
+                  "--max-evaluations", EVALS, "--no-progress", "--out", out, *extra)
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def run_files(out: Path) -> list[Path]:
+    return sorted((out / "runs").rglob("*.json"))
+
+
+def table_rows(text: str, set_name: str) -> dict[str, list[str]]:
+    section = text.split(f"## {set_name} ", 1)[1].split("\n## ", 1)[0]
+    rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in section.splitlines()
+            if line.startswith("| ")]
+    return {r[0]: r[1:] for r in rows[1:]}
+
+
+@pytest.fixture(scope="module")
+def tasks(tmp_path_factory):
+    d = tmp_path_factory.mktemp("tasks")
+    ms = registry().module_set("hebi-11")
+    for k, (stem, text) in enumerate(ARMS.items()):
+        targets, _ = fk_targets(Robot(Arrangement.parse(ms, text)), np.random.default_rng(k), 2)
+        Task(tuple(targets), name=stem).save(d / f"{stem}.json")
+    return d
+
+
+@pytest.fixture(scope="module")
+def pooled(tasks, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "pool"
+    r = bench(tasks, out, "--workers", 2)
+    assert r.exit_code == 0, r.output
+    assert "6 runs: 6 run now, 0 already done" in r.output
+    return out
+
+
+def test_every_run_is_written_once_with_its_history(pooled, tasks):
+    files = run_files(pooled)
+    assert [f.relative_to(pooled / "runs").as_posix() for f in files] == sorted(
+        f"hebi-11/{m}/{t}.json" for m in METHODS for t in ARMS)
+    ms = registry().module_set("hebi-11")
+    stack = EvaluatorStack([registry().evaluator("casadi-ik")])
+    for f in files:
+        r = json.loads(f.read_text())
+        assert r["budget"] == {"seconds": None, "evaluations": EVALS}
+        assert r["evaluations"] == EVALS and r["stopped_by"] == "evaluations"
+        assert r["found"], f
+        hist = r["history"]
+        assert r["first"] == hist[0] and r["best"] == hist[-1]
+        assert r["first_feasible"] == {k: hist[0][k] for k in ("seconds", "evaluations", "cost")}
+        assert all(a["cost"] > b["cost"] and a["evaluations"] < b["evaluations"] and a["seconds"] <= b["seconds"]
+                   for a, b in zip(hist, hist[1:]))
+        task = Task.load(tasks / f"{r['task']}.json")
+        arm = Arrangement.parse(ms, ARMS[r["task"]])
+        if r["method"] == "best-first+none":
+            # uniform-cost search meets robots in order of cost: its first feasible robot is its best, and no
+            # dearer than the arm that made the targets
+            assert r["first"] == r["best"] and r["best"]["cost"] <= task.cost(arm) + 1e-12
+        best = Arrangement.from_names(ms, r["best"]["arrangement"])
+        ev = stack.evaluate(best, task)
+        assert ev.feasible and ev.cost == pytest.approx(r["best"]["cost"])
+
+
+def test_csv_holds_one_row_per_run_file(pooled):
+    rows = read_csv(pooled / "runs.csv")
+    assert list(rows[0]) == ["set", "method", "task", "found", "first_seconds", "first_evaluations", "first_cost",
+                             "best_cost", "evaluations", "seconds", "stopped_by"]
+    records = {(r["method"], r["task"]): r for r in map(json.loads, map(Path.read_text, run_files(pooled)))}
+    assert len(rows) == len(records) == 6
+    for row in rows:
+        r = records[(row["method"], row["task"])]
+        assert row["found"] == "true"
+        assert float(row["first_seconds"]) == r["first"]["seconds"]
+        assert int(row["first_evaluations"]) == r["first"]["evaluations"]
+        assert float(row["first_cost"]) == r["first"]["cost"]
+        assert float(row["best_cost"]) == r["best"]["cost"]
+        assert int(row["evaluations"]) == r["evaluations"] and float(row["seconds"]) == r["seconds"]
+
+
+def close(cell: str, value: float, digits: int) -> bool:
+    return abs(float(cell) - value) <= 0.5 * 10 ** -digits + 1e-9
+
+
+def test_table_agrees_with_the_csv(pooled):
+    text = (pooled / "table.md").read_text()
+    table = table_rows(text, "hebi-11")
+    rows = read_csv(pooled / "runs.csv")
+    for m in METHODS:
+        mine = [r for r in rows if r["method"] == m]
+        found = [r for r in mine if r["found"] == "true"]
+        t = [float(r["first_seconds"]) for r in found]
+        cells = table[m]
+        assert close(cells[0], statistics.mean(t), 2) and close(cells[1], statistics.stdev(t), 2)
+        assert close(cells[2], statistics.mean(t) / 60, 3) and close(cells[3], statistics.stdev(t) / 60, 3)
+        assert close(cells[4], statistics.mean(int(r["first_evaluations"]) for r in found), 2)
+        assert close(cells[5], statistics.mean(float(r["first_cost"]) for r in found), 3)
+        assert close(cells[6], statistics.mean(float(r["best_cost"]) for r in found), 3)
+        assert cells[7] == f"{len(mine) - len(found)}/{len(mine)}"
+        assert cells[8] == cells[9] == "-"  # no best-first+dqn run to compare with
+    # the paper's rows, ratios to its own DQN row
+    assert table[f"best-first+dqn — {PAPER}"][:8] == ["15.60", "8.40", "0.260", "0.140", "10.31", "0.570", "0.520",
+                                                     "1/50"]
+    assert table[f"genetic — {PAPER}"][8:] == [f"{0.64 / 0.26:.2f}", f"{138.12 / 10.31:.2f}"]
+    assert f"{EVALS} complete-robot evaluations per run" in text
+    assert f"{os.cpu_count()} cores" in text and "platform.processor()" in text
+
+
+def test_plots_are_images(pooled):
+    import matplotlib.image
+    for name in ("anytime.png", "time_to_first.png"):
+        img = matplotlib.image.imread(pooled / name)
+        assert img.ndim == 3 and img.shape[0] > 300 and img.shape[1] > 300
+        assert img[..., :3].std() > 0.05  # something is drawn
+
+
+def test_resumed_benchmark_runs_each_missing_run_once(pooled, tasks, tmp_path):
+    out = tmp_path / "resume"
+    shutil.copytree(pooled, out)  # copy2 keeps the mtimes
+    before = read_csv(out / "runs.csv")
+    files = run_files(out)
+    lost = [files[1], files[4]]
+    for f in lost:
+        f.unlink()
+    # what a kill during a write leaves behind: a temporary file, never a torn run file
+    (lost[0].parent / f".{lost[0].name}.123.tmp").write_text("{")
+    kept = {f: f.stat().st_mtime_ns for f in files if f not in lost}
+    r = bench(tasks, out, "--workers", 2)
+    assert r.exit_code == 0, r.output
+    assert "6 runs: 2 run now, 4 already done" in r.output
+    assert {f: f.stat().st_mtime_ns for f in kept} == kept
+    assert run_files(out) == files and all(f.exists() for f in lost)
+    after = read_csv(out / "runs.csv")
+    assert [[row[c] for c in STABLE] for row in after] == [[row[c] for c in STABLE] for row in before]
+    # nothing left to do: the report is rebuilt, no run touched
+    mtimes = {f: f.stat().st_mtime_ns for f in files}
+    r = bench(tasks, out)
+    assert r.exit_code == 0 and "0 run now, 6 already done" in r.output
+    assert {f: f.stat().st_mtime_ns for f in files} == mtimes
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_killed_benchmark_leaves_no_workers_and_resumes(tasks, tmp_path):
+    out = tmp_path / "killed"
+    args = [sys.executable, "-m", "modsyn.cli", "bench", "--set", "hebi-11", "--methods", ",".join(METHODS),
+            "--sets", str(tasks), "--budget", "2", "--workers", "2", "--no-progress", "--out", str(out)]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not run_files(out) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    written = {f: f.stat().st_mtime_ns for f in run_files(out)}
+    assert 1 <= len(written) < 6, "the benchmark was not killed part-way"
+    deadline = time.monotonic() + 30
+    while any(map(_alive, workers)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert workers and not any(map(_alive, workers)), "workers outlived their driver"
+    r = bench(tasks, out, "--workers", 2)  # same runs, but an evaluation budget: refused, nothing touched
+    assert r.exit_code == 2 and "budget" in r.output
+    r = invoke(*args[3:])
+    assert r.exit_code == 0, r.output
+    assert f"6 runs: {6 - len(written)} run now, {len(written)} already done" in r.output
+    assert {f: f.stat().st_mtime_ns for f in written} == written
+    assert len(run_files(out)) == 6 and len(read_csv(out / "runs.csv")) == 6
+
+
+def test_ray_local_cluster_gives_the_same_runs(pooled, tasks, tmp_path):
+    pytest.importorskip("ray")
+    out = tmp_path / "ray"
+    r = bench(tasks, out, "--ray", "local", "--workers", 2)
+    assert r.exit_code == 0, r.output
+    ours, theirs = read_csv(out / "runs.csv"), read_csv(pooled / "runs.csv")
+    assert [[row[c] for c in STABLE] for row in ours] == [[row[c] for c in STABLE] for row in theirs]
+    assert all(json.loads(f.read_text())["executor"] == "ray (local)" for f in run_files(out))
+
+
+def test_time_budget_on_generated_sets(tmp_path):
+    out = tmp_path / "timed"
+    r = invoke("bench", "--set", "hebi-11", "--methods", "genetic", "--generate", 3, 2, "--budget", 2,
+               "--workers", 2, "--no-progress", "--out", out)
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in (out / "tasks").iterdir()) == ["set-000.json", "set-001.json"]
+    assert all(len(Task.load(p).targets) == 10 for p in (out / "tasks").iterdir())
+    for row in read_csv(out / "runs.csv"):
+        assert row["stopped_by"] in ("time", "exhausted")
+        if row["stopped_by"] == "time":
+            assert float(row["seconds"]) >= 2.0
+        if row["found"] == "false":
+            assert row["first_seconds"] == row["best_cost"] == ""
+    assert "2 s per run" in (out / "table.md").read_text()
+    # the same directory with another budget would mix incomparable runs in one table
+    r = invoke("bench", "--set", "hebi-11", "--methods", "genetic", "--generate", 3, 2, "--budget", 3,
+               "--no-progress", "--out", out)
+    assert r.exit_code == 2 and "budget" in r.output and "Traceback" not in r.output
+    # and other task sets would overwrite the ones its runs were made on
+    before = {p: p.read_bytes() for p in (out / "tasks").iterdir()}
+    r = invoke("bench", "--set", "hebi-11", "--methods", "genetic", "--generate", 4, 2, "--budget", 2,
+               "--no-progress", "--out", out)
+    assert r.exit_code == 2 and "--generate 4 2" in r.output
+    assert {p: p.read_bytes() for p in (out / "tasks").iterdir()} == before
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--methods", "best-first"], "needs a heuristic"),
+    (["--methods", "no-such-searcher"], "unknown searcher"),
+    (["--methods", "best-first+no-such"], "unknown heuristic"),
+    (["--methods", "a+b+c"], "SEARCHER+HEURISTIC"),
+    (["--set", "no-such-set"], "unknown module set"),
+    (["--workers", 0], "--workers"),
+    (["--sets", "missing-dir"], "not a directory"),
+])
+def test_bad_arguments_are_one_line(tasks, tmp_path, args, message):
+    base = ["bench", "--out", tmp_path / "o", "--no-progress"]
+    if "--sets" not in args:
+        base += ["--sets", tasks]
+    r = invoke(*base, *args)
+    assert r.exit_code == 2 and message in r.output and "Traceback" not in r.output, r.output
+    assert not (tmp_path / "o" / "runs").exists()
+
+
+def test_task_sets_are_given_one_way(tasks, tmp_path):
+    for extra in ([], ["--sets", tasks, "--generate", 1, 2]):
+        r = invoke("bench", "--out", tmp_path / "o", "--methods", "genetic", *extra)
+        assert r.exit_code == 2 and "--sets DIR or --generate SEED COUNT" in r.output
+
+
+def test_dqn_without_weights_is_refused_when_asked_for(tasks, tmp_path):
+    reg = registry()
+    if reg.get_class("heuristics", "dqn").available_for(reg.module_set("hebi-16-torque")):
+        pytest.skip("dqn weights for hebi-16-torque are installed")
+    r = invoke("bench", "--set", "hebi-16-torque", "--methods", "best-first+dqn", "--sets", tasks, "--out",
+               tmp_path / "o")
+    assert r.exit_code == 2 and "modsyn train" in r.output
+
+
+# -- the report from run files alone, with a DQN row to take ratios to -------------------------------------------------
+def fake_run(method, task, first=None, later=()):
+    """A run record with the fields the report reads; `first` and `later` are (seconds, evaluations, cost)."""
+    hist = [{"seconds": s, "evaluations": e, "cost": c, "arrangement": ["base-up"]}
+            for s, e, c in ([first] if first else []) + list(later)]
+    return {"set": "hebi-11", "method": method, "task": task, "found": bool(hist),
+            "first": hist[0] if hist else None, "best": hist[-1] if hist else None, "history": hist,
+            "evaluations": 100, "seconds": 300.0, "stopped_by": "time", "budget": {"seconds": 300.0,
+                                                                                  "evaluations": None},
+            "seed": 0, "executor": "test", "machine": {"host": "h", "cpus": 2, "processor": "p",
+                                                       "platform_processor": "", "gpu": "none"}}
+
+
+def test_report_ratios_and_means_over_sets_found(tmp_path):
+    from modsyn.bench import build_report, write_run
+    runs = [fake_run("best-first+dqn", "a", (10.0, 4, 0.6), [(50.0, 9, 0.5)]),
+            fake_run("best-first+dqn", "b", (30.0, 8, 0.7)),
+            fake_run("best-first+dqn", "c"),
+            fake_run("genetic", "a", (60.0, 100, 0.9), [(100.0, 200, 0.8)]),
+            fake_run("genetic", "b", (20.0, 20, 0.7)),
+            fake_run("genetic", "c", (100.0, 60, 0.8))]
+    for r in runs:
+        write_run(tmp_path, r)
+    build_report(tmp_path)
+    table = table_rows((tmp_path / "table.md").read_text(), "hebi-11")
+    assert table["best-first+dqn"] == ["20.00", f"{statistics.stdev([10, 30]):.2f}", "0.333",
+                                       f"{statistics.stdev([10, 30]) / 60:.3f}", "6.00", "0.650", "0.600", "1/3",
+                                       "1.00", "1.00"]
+    assert table["genetic"] == ["60.00", "40.00", "1.000", "0.667", "60.00", "0.800", "0.767", "0/3", "3.00",
+                                "10.00"]
+    rows = read_csv(tmp_path / "runs.csv")
+    assert [(r["method"], r["task"], r["found"]) for r in rows][:3] == [
+        ("best-first+dqn", "a", "true"), ("best-first+dqn", "b", "true"), ("best-first+dqn", "c", "false")]
+
+
+def test_anytime_curves_are_steps_missing_before_the_first():
+    from modsyn.bench import anytime_curves
+    runs = [fake_run("genetic", "a", (1.0, 3, 0.9), [(4.0, 9, 0.5)]), fake_run("genetic", "b")]
+    best = anytime_curves(runs, np.array([0.5, 1.0, 3.9, 4.0, 300.0]))
+    assert np.isnan(best[0, 0]) and best[0, 1:].tolist() == [0.9, 0.9, 0.5, 0.5]
+    assert np.isnan(best[1]).all()
