@@ -40,6 +40,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .files import json_default, write_atomic
 from .search import Budget
 
 BASELINE = "best-first+dqn"
@@ -309,29 +310,10 @@ def run_one(spec: dict) -> dict:
 
 
 # -- files -----------------------------------------------------------------------------------------------------------
-def _write_atomic(path: Path, text: str | bytes) -> None:
-    """Write beside the target, then rename: a reader (or a resumed benchmark) sees the old file or the new, whole."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    if isinstance(text, bytes):
-        tmp.write_bytes(text)
-    else:
-        tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def write_run(out: Path, record: dict) -> Path:
     path = run_path(out, record)
-    _write_atomic(path, json.dumps(record, indent=1, default=_json_default) + "\n")
+    write_atomic(path, json.dumps(record, indent=1, default=json_default) + "\n")
     return path
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
 def load_runs(out: str | Path) -> list[dict]:
@@ -737,7 +719,7 @@ def plot_anytime(records: list[dict], path: Path) -> None:
     fig.suptitle(f"Anytime best cost ({_budget_text(records[0]['budget'])})")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    _write_atomic(path, buf.getvalue())
+    write_atomic(path, buf.getvalue())
 
 
 def plot_first(records: list[dict], path: Path) -> None:
@@ -779,7 +761,7 @@ def plot_first(records: list[dict], path: Path) -> None:
     fig.suptitle(f"First feasible robot per task set ({_budget_text(records[0]['budget'])})")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    _write_atomic(path, buf.getvalue())
+    write_atomic(path, buf.getvalue())
 
 
 def build_report(out: str | Path) -> dict:
@@ -787,10 +769,10 @@ def build_report(out: str | Path) -> dict:
     out = Path(out)
     records = load_runs(out)
     rows = run_rows(records)
-    _write_atomic(out / "runs.csv", _csv_text(rows))
+    write_atomic(out / "runs.csv", _csv_text(rows))
     paths = {"csv": out / "runs.csv"}
     if records:
-        _write_atomic(out / "table.md", _table_md(records, rows) + "\n")
+        write_atomic(out / "table.md", _table_md(records, rows) + "\n")
         plot_anytime(records, out / "anytime.png")
         plot_first(records, out / "time_to_first.png")
         paths.update(table=out / "table.md", anytime=out / "anytime.png", first=out / "time_to_first.png")

@@ -176,21 +176,13 @@ def _resolve_set(reg, set_name, task):
 
 def write_result(out: Path, evaluation, extra: dict) -> Path:
     out.mkdir(parents=True, exist_ok=True)
+    from .files import json_default
     from .robot import Robot
     d = evaluation.to_dict()
     d.update(extra)
-    (out / "result.json").write_text(json.dumps(d, indent=2, default=_json_default) + "\n")
+    (out / "result.json").write_text(json.dumps(d, indent=2, default=json_default) + "\n")
     Robot(evaluation.arrangement).export_urdf(out / "robot.urdf")
     return out / "result.json"
-
-
-def _json_default(o):
-    import numpy as np
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
 @main.command()

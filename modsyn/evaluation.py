@@ -84,6 +84,10 @@ class EvaluatorStack:
     def names(self) -> tuple[str, ...]:
         return tuple(e.name for e in self.evaluators)
 
+    def get(self, name: str):
+        """The evaluator of that name in the stack, or None."""
+        return next((e for e in self.evaluators if e.name == name), None)
+
     def evaluate(self, arrangement: Arrangement | Robot, task: Task) -> Evaluation:
         t0 = time.perf_counter()
         robot = arrangement if isinstance(arrangement, Robot) else Robot(arrangement)

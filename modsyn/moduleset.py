@@ -1,7 +1,6 @@
 """Catalogues: an ordered set of modules (the index is the DQN action) and the connection rule between them."""
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -9,6 +8,7 @@ from typing import Iterable
 
 import numpy as np
 
+from .files import load_data_file, save_data_file
 from .module import Module
 
 N_MAX = 16
@@ -147,31 +147,3 @@ class ModuleSet:
 
     def save(self, path: str | Path) -> None:
         save_data_file(self.to_dict(), Path(path))
-
-
-def load_data_file(path: Path) -> dict:
-    """Read a JSON or YAML mapping, naming the file in any error."""
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read ({e.strerror})") from None
-    try:
-        if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-            data = yaml.safe_load(text)
-        else:
-            data = json.loads(text)
-    except Exception as e:  # both parsers' errors carry line and column
-        raise ValueError(f"{path}: not valid {'YAML' if path.suffix.lower() in ('.yaml', '.yml') else 'JSON'}: {e}") \
-            from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: the top level must be a mapping")
-    return data
-
-
-def save_data_file(data: dict, path: Path) -> None:
-    if path.suffix.lower() in (".yaml", ".yml"):
-        import yaml
-        path.write_text(yaml.safe_dump(data, sort_keys=False))
-    else:
-        path.write_text(json.dumps(data, indent=2) + "\n")

@@ -11,7 +11,8 @@ from pathlib import Path
 import pluggy
 
 from . import hookspecs
-from .moduleset import ModuleSet, load_data_file
+from .files import load_data_file
+from .moduleset import ModuleSet
 
 GROUPS = {"module_sets": "module set", "evaluators": "evaluator", "heuristics": "heuristic", "searchers": "searcher"}
 

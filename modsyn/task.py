@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .moduleset import load_data_file, save_data_file
+from .files import load_data_file, save_data_file
 
 DEFAULT_GRID = {"origin": (-0.625, -0.625, -0.625), "voxel_size": 0.25, "shape": (5, 5, 5)}
 DEFAULT_TOLERANCE = {"position": 0.01, "axis": 0.01}

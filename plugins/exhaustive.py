@@ -318,18 +318,12 @@ class Exhaustive:
         self.pruned = {c: 0 for c in CHECKS}
         self.pruned_nodes = {c: 0 for c in CHECKS}
 
-    @staticmethod
-    def _torque_margin(evaluator) -> float:
-        for ev in getattr(evaluator, "evaluators", ()):
-            if ev.name == "torque":
-                return float(getattr(ev, "margin", 1.0))
-        return 1.0
-
     def run(self, ctx):
         ms, task = ctx.module_set, ctx.task
         if task.w_joints < 0 or task.w_mass < 0:
             raise ValueError("exhaustive: cost order needs non-negative weights")
-        pruner = Pruner(task, ms, tuple(getattr(ctx.evaluator, "names", ())), self._torque_margin(ctx.evaluator))
+        torque_margin = getattr(ctx.evaluator.get("torque"), "margin", 1.0)
+        pruner = Pruner(task, ms, ctx.evaluator.names, torque_margin)
         self.pruner = pruner
         self.pruned = {c: 0 for c in CHECKS}
         self.pruned_nodes = {c: 0 for c in CHECKS}

@@ -130,17 +130,10 @@ class Genetic:
         worst = len(task.targets) * (1.0 + (self.error_cap if self.fitness == "error" else 0.0))
         return task.cost(arrangement) + self.error_weight * worst + 1.0
 
-    @staticmethod
-    def _torque_margin(evaluator) -> float:
-        for ev in getattr(evaluator, "evaluators", ()):
-            if ev.name == "torque":
-                return float(getattr(ev, "margin", 1.0))
-        return 1.0
-
     # -- search ----------------------------------------------------------------------------------------------------
     def run(self, ctx):
         ms, task, rng = ctx.module_set, ctx.task, ctx.rng
-        margin = self._torque_margin(ctx.evaluator)
+        margin = getattr(ctx.evaluator.get("torque"), "margin", 1.0)
         P = self.population
         n_elite = min(P - 1, max(1, int(round(self.elite * P))))
         scores: dict[Arrangement, float] = {}
