@@ -3,9 +3,11 @@
 Each iteration: sample a batch of episodes (a random target and obstacle grid each), build one arrangement per
 episode by Boltzmann exploration over the masked Q-values, evaluate all finished robots in one batched IK call, store
 the episodes, add hindsight (HER) and FK-augmented copies whose targets the robot provably reaches, then take double-DQN
-gradient steps on transitions sampled from the replay buffer (each target at least the return its episode actually
-got: in this deterministic environment that return is a lower bound of Q*, so a reached target informs every
-earlier step at once instead of one step per target-network update). Every so often the whole graph search (best-first + this
+gradient steps on transitions sampled from the replay buffer. Optionally (`lower_bound`) each target is at least the
+return its episode actually got: in this deterministic environment that return is a lower bound of Q*, so a reached
+target informs every earlier step at once. It learns single targets about ten times faster, but it also makes Q
+optimistic on hard targets, which flattens the sum over targets that search ranks by (hebi-11, 15k episodes: 0/6
+validation sets solved with it, 5/6 without), so it is off by default. Every so often the whole graph search (best-first + this
 network) runs on fixed validation tasks; its score picks the checkpoint kept.
 
 Rewards (eq. 7-8), gamma = 1: adding module m gives -scale * (w_J N_J(m) + w_M M(m)); the end-effector adds
@@ -52,7 +54,7 @@ class Config:
     curriculum_episodes: int = 20_000
     max_obstacles: int = 10
     her: bool = True
-    lower_bound: bool = True          # targets are at least the return the stored episode got (see step 4)
+    lower_bound: bool = False         # targets at least the return the stored episode got (see step 4)
     fk_targets: int = 2              # FK-augmented targets per finished robot
     w_joints: float = 0.025
     w_mass: float = 0.1

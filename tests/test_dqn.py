@@ -140,7 +140,9 @@ def test_resume_after_kill_reaches_the_same_episode_count(tmp_path):
 
 
 def test_a_minute_of_training_beats_the_untrained_network(tmp_path):
-    """On a reduced catalogue and single-target tasks, ~3000 episodes lift graph-search success (3 evaluations)."""
+    """On a reduced catalogue and single-target tasks, ~3000 episodes lift graph-search success (3 evaluations).
+
+    With the lower-bound targets, which learn single targets fastest (without them 3000 episodes are not enough)."""
     reg = registry()
     ms = reg.module_set("hebi-11").subset(["base-up", "base-side", "X5-9", "link-0.25", "link-0.50",
                                            "link-0.50-twist", "bracket-light-right", "tool"], name="hebi-mini",
@@ -149,7 +151,7 @@ def test_a_minute_of_training_beats_the_untrained_network(tmp_path):
     tasks = [dqn_train.random_task(rng, 1, 0, name=f"validation-{i}") for i in range(10)]
     summary = dqn_train.train(ms, tmp_path / "run", episodes=3000, progress=False, validation_tasks=tasks,
                               validation_evaluations=3, validation_seconds=30, validate_every=1500,
-                              curriculum_episodes=1000, temperature_episodes=2000, max_obstacles=0)
+                              curriculum_episodes=1000, temperature_episodes=2000, max_obstacles=0, lower_bound=True)
     untrained = summary["validations"][0]
     assert untrained["episodes"] == 0
     best = summary["best_validation"]
