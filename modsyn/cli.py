@@ -307,7 +307,9 @@ def search_command(task_file, set_name, searcher, heuristic, evaluators, options
     if pictures:
         from .picture import robot_html, robot_png
         robot_png(answer, task, outdir / "robot.png")
-        robot_html(answer, task, outdir / "robot.html")
+        # a motion evaluator's planned segments, animated; failed ones have no path to show
+        paths = [s["path"] for s in answer.extra.get("motion", []) if s.get("success") and s.get("path")]
+        robot_html(answer, task, outdir / "robot.html", paths=paths or None)
     status = "feasible" if result.feasible else "NO feasible robot; best infeasible"
     click.echo(f"{status}: {answer.arrangement}  cost {answer.cost:.4f}, {answer.n_reached}/{len(answer.targets)} "
                f"targets; {result.evaluations} evaluations in {result.seconds:.2f} s (stopped by {result.stopped_by})"
@@ -384,6 +386,81 @@ def bench(set_names, methods, sets_dir, generate, budget, max_evaluations, worke
         label, error = summary.failures[0]
         raise UsageFailure(f"{len(summary.failures)} run(s) failed (first: {label}: {error}); the others are "
                            f"written, re-run the same command to retry the failed ones")
+
+
+# -- HRDF and Timor catalogues ---------------------------------------------------------------------------------------
+@sets.command("from-hrdf")
+@click.argument("files", nargs=-1, required=True, type=click.Path())
+@click.option("--name", required=True, help="name of the new module set")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="catalogue file to write (.json/.yaml)")
+@click.option("--description", default="", help="one-line description of the set")
+@click.option("--n-max", type=int, help="most modules in an arrangement (default 16, more if a file's arm is longer)")
+@friendly
+def sets_from_hrdf(files, name, out, description, n_max):
+    """A module set from the HEBI parts of HRDF files (a kit inventory); each distinct element becomes a module."""
+    from .hrdf import import_hrdf
+    imp = import_hrdf(files, name, description, n_max)
+    imp.module_set.save(Path(out))
+    ms = imp.module_set
+    click.echo(f"wrote {out}: module set {ms.name}, {len(ms)} modules: {', '.join(ms.names)}")
+    for robot, a, problem in zip(imp.robots, imp.arrangements, imp.problems):
+        if a is not None:
+            click.echo(f"  {robot.path.name}: {a}  ({a.n_joints} joints, {a.mass:.4f} kg)")
+        else:
+            click.echo(f"  {robot.path.name}: its chain is no arrangement of the set ({problem})")
+
+
+@sets.command("from-timor")
+@click.argument("modules_json", type=click.Path())
+@click.option("--name", required=True, help="name of the new module set")
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="catalogue file to write (.json/.yaml)")
+@click.option("--description", default="", help="one-line description of the set")
+@click.option("--n-max", type=int, default=16, show_default=True, help="most modules in an arrangement")
+@click.option("--skip-unsupported", is_flag=True, help="leave out unsupported modules (listed) instead of failing")
+@friendly
+def sets_from_timor(modules_json, name, out, description, n_max, skip_unsupported):
+    """A module set from the serial modules of a Timor / CoBRA module database (modules.json)."""
+    from .timor import import_timor
+    imp = import_timor(modules_json, name, description, n_max, skip_unsupported)
+    imp.module_set.save(Path(out))
+    ms = imp.module_set
+    click.echo(f"wrote {out}: module set {ms.name}, {len(ms)} modules: {', '.join(ms.names)}")
+    for why in imp.skipped:
+        click.echo(f"  skipped: {why}")
+
+
+@main.group("export")
+def export_group():
+    """Write a search result in another format."""
+
+
+@export_group.command("hrdf")
+@click.argument("result_dir", type=click.Path(file_okay=False))
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="HRDF file to write")
+@click.option("--set", "set_source", help="module set name or catalogue file (default: the result's module_set)")
+@friendly
+def export_hrdf_command(result_dir, out, set_source):
+    """The arm of RESULT_DIR/result.json as an HRDF file for HEBI's tools (HEBI X-series modules only)."""
+    from .arrangement import Arrangement
+    from .hrdf import export_hrdf
+    from .moduleset import ModuleSet
+    path = Path(result_dir) / "result.json"
+    try:
+        result = json.loads(path.read_text())
+    except OSError as e:
+        raise UsageFailure(f"{path}: cannot read ({e.strerror})")
+    except json.JSONDecodeError as e:
+        raise UsageFailure(f"{path}: not valid JSON: {e}")
+    if not isinstance(result, dict) or "arrangement" not in result or "module_set" not in result:
+        raise UsageFailure(f"{path}: needs 'module_set' and 'arrangement' (a modsyn search or evaluate result)")
+    reg = _registry()
+    if set_source and Path(set_source).is_file():
+        ms = ModuleSet.load(set_source, resolve=reg.module_set)
+    else:
+        ms = reg.module_set(set_source or result["module_set"])
+    arrangement = Arrangement.from_names(ms, result["arrangement"])
+    Path(out).write_text(export_hrdf(arrangement))
+    click.echo(f"wrote {out}: {arrangement} ({arrangement.n_joints} actuators, {arrangement.mass:.4f} kg)")
 
 
 if __name__ == "__main__":

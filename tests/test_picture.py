@@ -22,7 +22,8 @@ from modsyn.evaluation import Evaluation, TargetResult
 from modsyn.picture import robot_html, robot_png
 
 SHELF = Path(__file__).resolve().parents[1] / "examples" / "shelf-pick.json"
-ARM = "base-up > X5-9 > link-0.50 > X5-9 > link-0.50-twist > X5-9 > link-0.25 > X5-9 > tool"
+ARM = ("base-up > X5-9 > bracket-heavy-right-outside > X5-9 > link-0.50 > X5-9 > link-0.50 > X5-9 > "
+       "bracket-light-right > X5-9 > tool")
 SCENE_RE = re.compile(r'<script type="application/json" id="modsyn-scene">(.*?)</script>', re.S)
 
 
@@ -113,7 +114,7 @@ def test_html_scene_matches_kinematics(shelf, tmp_path):
     sc = scene_of(out)
     assert sc["arrangement"] == ARM and sc["feasible"] == ev.feasible and sc["n_reached"] == ev.n_reached
     assert len(sc["configs"]) == len(task.targets) == len(sc["targets"])
-    assert len(sc["obstacles"]) == len(task.obstacles) == 3
+    assert len(sc["obstacles"]) == len(task.obstacles) == 5
     assert sc["paths"] == []
     robot = Robot(ev.arrangement)
     chain = robot.chain
