@@ -142,12 +142,12 @@ def test_html_with_paths(shelf, tmp_path):
     ev, task = shelf
     qs = [np.asarray(r.joint_angles) for r in ev.targets]
     # a sparse path (two waypoints) is densified, a dense one (500) capped
-    paths = [[qs[0], qs[1]], list(np.linspace(qs[1], qs[2], 500)), [qs[2], qs[2] + 0.4, qs[3]]]
+    paths = [[qs[0], qs[1]], list(np.linspace(qs[1], qs[2], 500)), [qs[2], qs[2] + 0.4, qs[3]], [qs[3], qs[4]]]
     out = robot_html(ev, task, tmp_path / "robot.html", paths=paths)
     assert_self_contained(out.read_text(encoding="utf-8"))
     assert 'id="play"' in out.read_text(encoding="utf-8")
     sc = scene_of(out)
-    assert len(sc["paths"]) == 3
+    assert len(sc["paths"]) == 4
     robot = Robot(ev.arrangement)
     for k, p in enumerate(sc["paths"]):
         frames = p["frames"]
