@@ -9,7 +9,7 @@ mass or inertia differ from the library part, HRDF's override attributes carry t
 joint limits and no collision geometry; those stay behind.
 
 Import reads the actuator, link, bracket and end-effector elements of one or more HRDF files (a user's kit) and
-builds every distinct element with the `hebi_parts` builders, so its frames follow the same reference rules as the
+builds every distinct element with the `modsyn.hebi` builders, so its frames follow the same reference rules as the
 built-in catalogues; the set also gets the three standard base mounts, each file's own base frame where it is not one
 of them, and the 0.1 kg tool. Elements HRDF defines but modsyn cannot model as HEBI X-series parts (rigid-body,
 joint, R-/T-series types, inline links, trees) are refused with the file and element named.
@@ -29,6 +29,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from . import hebi
 from .arrangement import Arrangement
 from .module import Module, Origin, matrix_rpy
 from .moduleset import N_MAX, ModuleSet
@@ -61,11 +62,6 @@ ATTRIBUTES = {
 }
 TOL = 1e-9
 
-
-def _parts():
-    # the builders live with the catalogues; imported late so that `import modsyn` stays free of them
-    from modsyn_module_sets import hebi_parts
-    return hebi_parts
 
 
 # -- HRDF value types ------------------------------------------------------------------------------------------------
@@ -344,7 +340,7 @@ def _apply_overrides(m: Module, attrs: dict, where: str) -> Module:
 
 
 def x5_parallel(name: str = "X5Parallel") -> Module:
-    hp = _parts()
+    hp = hebi
     m = hp.tool(name, X5_PARALLEL["mass"], X5_PARALLEL["length"], X5_PARALLEL["radius"])
     # its input interface (X-AO-B) mates with an actuator output only, not with a link or bracket
     return dataclasses.replace(m, inputs=(hp.FLANGE,),
@@ -354,7 +350,7 @@ def x5_parallel(name: str = "X5Parallel") -> Module:
 
 def element_module(el: HrdfElement) -> Module:
     """The catalogue module of one HRDF element, named as the built-in catalogues name their parts."""
-    hp, a, where = _parts(), el.attrs, el.where
+    hp, a, where = hebi, el.attrs, el.where
     if el.tag == "actuator":
         if "type" not in a:
             raise ValueError(f"{where}: needs a type")
@@ -471,7 +467,7 @@ def _safe(text: str) -> str:
 def import_hrdf(paths: Iterable[str | Path], name: str, description: str = "", n_max: int | None = None) \
         -> HrdfImport:
     """A catalogue from the elements of HRDF files, plus each file's robot as an arrangement of it."""
-    hp = _parts()
+    hp = hebi
     paths = [Path(p) for p in paths]
     if not paths:
         raise ValueError("no HRDF files given")
@@ -592,7 +588,7 @@ def _not_hebi(m: Module, why: str) -> ValueError:
 
 def hebi_element(m: Module) -> tuple[str, dict]:
     """The HRDF element (tag, attributes) of one non-base module, recognised from its transform and data."""
-    hp = _parts()
+    hp = hebi
     T = m.transform.matrix
     if m.kind == "actuator":
         candidates = [t for t in ACTUATOR_TYPES

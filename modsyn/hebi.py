@@ -1,15 +1,17 @@
-"""Builders for HEBI X-series parts, from the facts in the project's hardware reference (HRDF v1.6 frame rules).
+"""HEBI X-series parts: masses, frames and torques from the project's hardware reference (HRDF v1.6 frame rules),
+and builders of modules from them.
 
-The shipped catalogues `hebi-11.json` and `hebi-16-torque.json` are written by `python -m modsyn_module_sets.hebi_parts`;
-users assembling their own HEBI inventory in Python call these builders directly.
+The shipped catalogues `hebi-11.json` and `hebi-16-torque.json` (package `modsyn_module_sets`) are written by
+`python -m modsyn.hebi`; the HRDF importer builds a user's kit with the same builders, and users assembling their own
+HEBI inventory in Python call them directly.
 """
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
-from modsyn.module import Joint, Module, Origin, Shape
-from modsyn.moduleset import ModuleSet
+from .module import Joint, Module, Origin, Shape
+from .moduleset import ModuleSet
 
 # Connector types encode HEBI's interface rules: a base or a link/bracket feeds an actuator; an actuator output
 # feeds a link, a bracket or an end-effector; an end-effector takes either output.
@@ -129,7 +131,10 @@ def hebi_16_torque() -> ModuleSet:
                      description="hebi-11 plus X8-16 and four more links; actuator torque limits checked")
 
 
-def write_catalogues(folder: Path = Path(__file__).parent) -> None:
+def write_catalogues(folder: Path | None = None) -> None:
+    if folder is None:
+        import modsyn_module_sets
+        folder = Path(modsyn_module_sets.__file__).parent
     hebi_11().save(folder / "hebi-11.json")
     full = hebi_16_torque().to_dict()
     n11 = len(hebi_11())
