@@ -173,7 +173,11 @@ class Task:
         """The grid the DQN sees: the occupied voxels, plus every voxel whose centre lies inside a box.
 
         Sampling at voxel centres keeps a thin shelf board from blacking out the whole layer of voxels it crosses,
-        targets included (in training, target voxels are always free); the boxes stay exact for collision checks."""
+        targets included (in training, target voxels are always free); the boxes stay exact for collision checks.
+        Computed once per task: the DQN heuristic asks for it at every node it expands."""
+        cached = self.__dict__.get("_occupancy")
+        if cached is not None:
+            return cached
         g = self.grid
         occ = np.zeros(g.shape, dtype=np.float32)
         for v in g.occupied:
@@ -184,6 +188,8 @@ class Task:
             for b in self.boxes:
                 inside = np.all(np.abs(centres - b.center) <= b.size / 2, axis=-1)
                 occ[inside] = 1.0
+        occ.setflags(write=False)
+        self.__dict__["_occupancy"] = occ
         return occ
 
     @property

@@ -144,7 +144,7 @@ class DQNHeuristic:
         with torch.no_grad():
             a = torch.from_numpy(np.array(arrangement.one_hot)).expand(nt, -1, -1)
             t = torch.from_numpy(task.target_array.astype(np.float32))
-            g = torch.from_numpy(task.occupancy()).expand(nt, -1, -1, -1)
+            g = torch.from_numpy(np.array(task.occupancy())).expand(nt, -1, -1, -1)
             mask = torch.from_numpy(arrangement.valid_next()).expand(nt, -1)
             return masked(net(a, t, g), mask).numpy()
 

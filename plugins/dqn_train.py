@@ -28,6 +28,7 @@ import numpy as np
 
 from modsyn.arrangement import Arrangement, random_arrangement
 from modsyn.evaluation import EvaluatorStack
+from modsyn.registry import registry
 from modsyn.robot import Robot
 from modsyn.search import Budget, search
 from modsyn.task import Grid, Target, Task, random_task
@@ -236,17 +237,13 @@ def validate(heuristic, ms, stack_factory, tasks, evaluations: int, seconds: flo
     """The graph search on the validation tasks: (sets solved, mean evaluations to first, mean seconds to first)."""
     found, evals, secs = 0, [], []
     for task in tasks:
-        res = search(task, ms, _BEST_FIRST(), stack_factory(), heuristic, Budget(seconds, evaluations))
+        res = search(task, ms, registry().searcher("best-first"), stack_factory(), heuristic,
+                     Budget(seconds, evaluations))
         if res.first_feasible:
             found += 1
             evals.append(res.first_feasible.evaluations)
             secs.append(res.first_feasible.seconds)
     return found, (float(np.mean(evals)) if evals else math.inf), (float(np.mean(secs)) if secs else math.inf)
-
-
-def _BEST_FIRST():
-    from modsyn_plugins.best_first import BestFirst
-    return BestFirst()
 
 
 # -- training -----------------------------------------------------------------------------------------------------
@@ -259,7 +256,6 @@ def train(module_set="hebi-11", out: str | Path = "dqn-run", episodes: int | Non
     import torch
     from tqdm import tqdm
 
-    from modsyn.registry import registry
     from modsyn_plugins.dqn import DQNHeuristic, build_network, masked, save_checkpoint
 
     ms = module_set if not isinstance(module_set, str) else None
