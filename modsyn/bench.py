@@ -143,22 +143,25 @@ def task_files_in(directory: str | Path) -> list[Path]:
     return files
 
 
-def generate_sets(out: str | Path, seed: int, count: int) -> list[Path]:
+def generate_sets(out: str | Path, seed: int, count: int, n_targets: int = 10) -> list[Path]:
     """The protocol's task sets in OUT/tasks. Made aside first, so that a resumed benchmark keeps its files
     (and their times) and one with another seed is refused before it overwrites the tasks that runs were made on."""
     import tempfile
     from .task import generate_task_files
     if count < 1:
         raise BenchError("--generate: COUNT must be >= 1")
+    if n_targets < 1:
+        raise BenchError("--targets must be >= 1")
     out = Path(out)
     dest = out / "tasks"
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out, prefix=".tasks-") as tmp:
-        fresh = generate_task_files(tmp, seed, count)
+        fresh = generate_task_files(tmp, seed, count, n_targets)
         for f in fresh:
             old = dest / f.name
             if old.exists() and old.read_bytes() != f.read_bytes():
-                raise BenchError(f"{old} is not what --generate {seed} {count} writes; use another --out")
+                raise BenchError(f"{old} is not what --generate {seed} {count} (--targets {n_targets}) writes; "
+                                 f"use another --out")
         dest.mkdir(exist_ok=True)
         for f in fresh:
             if not (dest / f.name).exists():
@@ -171,7 +174,10 @@ def _task_digest(task_dict: dict) -> str:
 
 
 def _budget_dict(budget: Budget) -> dict:
-    return {"seconds": budget.seconds, "evaluations": budget.evaluations}
+    d = {"seconds": budget.seconds, "evaluations": budget.evaluations}
+    if budget.first:
+        d["first"] = True  # only when set, so that directories written before the option still resume
+    return d
 
 
 def run_path(out: Path, spec: dict) -> Path:
@@ -289,7 +295,8 @@ def run_one(spec: dict) -> dict:
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
     b = spec["budget"]
-    result = search(task, ms, searcher, stack, heuristic, Budget(b["seconds"], b["evaluations"]), spec["seed"])
+    result = search(task, ms, searcher, stack, heuristic, Budget(b["seconds"], b["evaluations"], b.get("first", False)),
+                    spec["seed"])
     record = {k: v for k, v in spec.items() if k != "task_dict"}
     summary = result.summary()
     first, last = result.first_feasible, (result.history[-1] if result.history else None)
@@ -583,7 +590,10 @@ def _budget_text(b: dict) -> str:
         parts.append(f"{b['seconds']:g} s")
     if b.get("evaluations") is not None:
         parts.append(f"{b['evaluations']} complete-robot evaluations")
-    return " or ".join(parts) + " per run, whichever comes first" if len(parts) > 1 else parts[0] + " per run"
+    text = " or ".join(parts) + " per run, whichever comes first" if len(parts) > 1 else parts[0] + " per run"
+    if b.get("first"):
+        text += ", each run ending at its first feasible robot (best cost = cost of first)"
+    return text
 
 
 def _table_md(records: list[dict], rows: list[dict]) -> str:

@@ -357,8 +357,12 @@ def train(set_name, heuristic, episodes, minutes, resume, seed, options, out):
 @click.option("--sets", "sets_dir", type=click.Path(file_okay=False), help="directory of task files")
 @click.option("--generate", nargs=2, type=int, metavar="SEED COUNT",
               help="generate COUNT protocol task sets from SEED into OUT/tasks")
+@click.option("--targets", "n_targets", type=int, default=10, show_default=True,
+              help="targets per generated task set (scaling studies; the protocol has 10)")
 @click.option("--budget", type=float, help="search seconds per run (default 300 unless --max-evaluations is given)")
 @click.option("--max-evaluations", type=int, help="complete robots evaluated per run at most")
+@click.option("--stop-at-first", is_flag=True,
+              help="end each run at its first feasible robot (time-to-first studies; best cost is then its cost)")
 @click.option("--workers", type=int, help="parallel worker processes (default: one per core)")
 @click.option("--ray", "ray_address", metavar="ADDRESS",
               help="run on a Ray cluster (ray.init(address=...)); `local` starts one here with --workers CPUs")
@@ -367,17 +371,20 @@ def train(set_name, heuristic, episodes, minutes, resume, seed, options, out):
 @click.option("--out", type=click.Path(file_okay=False), required=True,
               help="benchmark directory: runs/, runs.csv, table.md, plots; re-run to resume")
 @friendly
-def bench(set_names, methods, sets_dir, generate, budget, max_evaluations, workers, ray_address, seed, progress,
-          out):
+def bench(set_names, methods, sets_dir, generate, n_targets, budget, max_evaluations, stop_at_first, workers, ray_address, seed,
+          progress, out):
     """The paper's comparison benchmark (Table 1): every method on every task set with the same budget."""
     from .bench import generate_sets, run_benchmark, task_files_in
     from .search import Budget
     if bool(sets_dir) == bool(generate):
         raise UsageFailure("give the task sets: --sets DIR or --generate SEED COUNT (one of them)")
-    task_files = generate_sets(out, *generate) if generate else task_files_in(sets_dir)
+    if n_targets != 10 and not generate:
+        raise UsageFailure("--targets applies to --generate; task files given with --sets have their own targets")
+    task_files = generate_sets(out, *generate, n_targets) if generate else task_files_in(sets_dir)
     if budget is None and max_evaluations is None:
         budget = 300.0
-    summary = run_benchmark(out, task_files, set_names, methods, Budget(budget, max_evaluations), seed, workers,
+    summary = run_benchmark(out, task_files, set_names, methods, Budget(budget, max_evaluations, stop_at_first), seed,
+                            workers,
                             ray_address, progress, log=lambda m: click.echo(m, err=True))
     click.echo(f"{summary.total} runs: {summary.ran} run now, {summary.skipped} already done"
                + (f", {len(summary.failures)} failed" if summary.failures else "")

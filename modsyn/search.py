@@ -26,6 +26,7 @@ from .task import Task
 class Budget:
     seconds: float | None = None
     evaluations: int | None = None
+    first: bool = False  # end at the first feasible robot: for time-to-first studies, where later work is waste
 
     def __post_init__(self):
         if self.seconds is None and self.evaluations is None:
@@ -88,6 +89,9 @@ class SearchContext:
         if b.seconds is not None and self.elapsed() >= b.seconds:
             self.stopped_by = "time"
             return True
+        if b.first and self.best is not None:
+            self.stopped_by = "first"
+            return True
         return False
 
     def evaluate(self, arrangement: Arrangement) -> Evaluation:
@@ -126,7 +130,7 @@ class SearchResult:
     history: list[Event]                # every improvement of the best feasible cost
     evaluations: int
     seconds: float
-    stopped_by: str                     # time | evaluations | exhausted (the searcher had nothing left to try)
+    stopped_by: str                     # time | evaluations | first | exhausted (the searcher had nothing left to try)
     heuristic_calls: int = 0
     stats: dict = field(default_factory=dict)
 

@@ -344,3 +344,49 @@ def test_anytime_curves_are_steps_missing_before_the_first():
     best = anytime_curves(runs, np.array([0.5, 1.0, 3.9, 4.0, 300.0]))
     assert np.isnan(best[0, 0]) and best[0, 1:].tolist() == [0.9, 0.9, 0.5, 0.5]
     assert np.isnan(best[1]).all()
+
+
+def test_stop_at_first_on_generated_sets_with_other_target_counts(tmp_path):
+    out = tmp_path / "first"
+    r = invoke("bench", "--set", "hebi-11", "--methods", "best-first+dqn", "--generate", 5, 2, "--targets", 3,
+               "--budget", 20, "--stop-at-first", "--workers", 1, "--no-progress", "--out", out)
+    assert r.exit_code == 0, r.output
+    assert all(len(Task.load(p).targets) == 3 for p in (out / "tasks").iterdir())
+    rows = read_csv(out / "runs.csv")
+    assert len(rows) == 2
+    for row in rows:
+        if row["found"] == "true":
+            # the run ended with the evaluation that found its first robot
+            assert row["stopped_by"] == "first"
+            assert row["evaluations"] == row["first_evaluations"] and row["best_cost"] == row["first_cost"]
+        else:
+            assert row["stopped_by"] in ("time", "exhausted")
+    assert "ending at its first feasible robot" in (out / "table.md").read_text()
+    r = invoke("bench", "--set", "hebi-11", "--methods", "genetic", "--sets", out / "tasks", "--targets", 3,
+               "--budget", 2, "--no-progress", "--out", tmp_path / "o")
+    assert r.exit_code == 2 and "--targets applies to --generate" in r.output
+
+
+def test_scaling_summary_is_recomputed_from_the_runs(tmp_path):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("scaling", Path(__file__).parents[1] / "bench" / "scaling.py")
+    scaling = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(scaling)
+    out = tmp_path / "scaling"
+    scaling.main(["--sets", "hebi-11", "--targets", "1,2", "--methods", "best-first+dqn", "--count", "3",
+                  "--budget", "10", "--workers", "1", "--no-progress", "--out", str(out)])
+    summary = read_csv(out / "scaling.csv")
+    assert [(r["set"], r["targets"], r["method"]) for r in summary] == [("hebi-11", "1", "best-first+dqn"),
+                                                                       ("hebi-11", "2", "best-first+dqn")]
+    for r in summary:
+        runs = read_csv(out / "hebi-11" / f"targets-{r['targets']}" / "runs.csv")
+        assert len(runs) == int(r["runs"]) == 3
+        assert int(r["found"]) == sum(x["found"] == "true" for x in runs)
+        t = sorted(float(x["first_seconds"]) if x["found"] == "true" else float("inf") for x in runs)
+        assert float(r["first_seconds_median"]) == t[1]  # the middle of three
+        assert float(r["first_seconds_q1"]) == t[0] and float(r["first_seconds_q3"]) == t[2]
+        assert r["module_types"] == "11"
+        for task in (out / "hebi-11" / f"targets-{r['targets']}" / "tasks").iterdir():
+            assert len(Task.load(task).targets) == int(r["targets"])
+    assert (out / "scaling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "## best-first+dqn" in (out / "scaling.md").read_text()

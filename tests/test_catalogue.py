@@ -357,3 +357,42 @@ def test_hebi16_extends_hebi11(hebi11, hebi16):
     for i in range(11):
         for j in range(11):
             assert hebi16.follows[i, j] == hebi11.follows[i, j]
+
+
+# -- the synthetic catalogue of the scaling study ---------------------------------------------------------------------
+def test_synthetic_catalogue_is_the_documented_one(reg):
+    from modsyn.synthetic import synthetic
+    ms = reg.module_set("synthetic-30-torque")
+    assert ms.to_dict() == synthetic(30).to_dict(), "shipped JSON is stale: run python -m modsyn.synthetic"
+    kinds = [m.kind for m in ms.modules]
+    assert [kinds.count(k) for k in ("base", "actuator", "link", "bracket", "end_effector")] == [3, 6, 14, 6, 1]
+    # the six X-series actuators with the reference's peak torques and masses
+    peak = {m.name: (m.joint.peak_torque, m.mass) for m in ms.modules if m.kind == "actuator"}
+    assert peak == {"X5-1": (2.5, 0.315), "X5-4": (7.0, 0.335), "X5-9": (13.0, 0.360), "X8-3": (7.0, 0.460),
+                    "X8-9": (20.0, 0.480), "X8-16": (38.0, 0.500)}
+    # 7 extensions evenly from 0.10 to 0.50 m, each straight and twisted; mass 0.4 e + 0.199 (the reference's rule)
+    links = [m for m in ms.modules if m.kind == "link"]
+    ext = sorted({m.transform.matrix[0, 3] for m in links})
+    np.testing.assert_allclose(ext, [0.1, 0.167, 0.233, 0.3, 0.367, 0.433, 0.5])
+    for m in links:
+        e = m.transform.matrix[0, 3]
+        assert m.mass == pytest.approx(0.4 * e + 0.199)
+        twisted = m.name.endswith("-twist")
+        np.testing.assert_allclose(m.transform.matrix[:3, :3],
+                                   [[1, 0, 0], [0, 0, -1], [0, 1, 0]] if twisted else np.eye(3), atol=1e-15)
+    # the interface rules by kind
+    by_name = {m.name: m.kind for m in ms.modules}
+    for i, a in enumerate(ms.names):
+        for j, b in enumerate(ms.names):
+            assert bool(ms.follows[i, j]) == (by_name[b] in RULE[by_name[a]]), f"{a} -> {b}"
+
+
+def test_synthetic_catalogue_sizes():
+    from modsyn.synthetic import FIXED, synthetic
+    assert FIXED == 16
+    for n in (17, 18, 23, 40):
+        ms = synthetic(n)
+        assert len(ms) == n and ms.name == f"synthetic-{n}-torque"
+        assert len(set(ms.names)) == n
+    with pytest.raises(ValueError, match="more than 16 module types"):
+        synthetic(16)
