@@ -148,10 +148,14 @@ def plot(path: Path, rows: list[dict]) -> None:
     ax = axes[0][-1]
     draw(ax, [r for r in rows if r["targets"] == 10], "module_types")
     ax.set(title="10 targets per task", xlabel="module types in the catalogue", ylabel="time to first (s)")
-    axes[0][0].legend(fontsize=7, loc="upper left")
+    legend = {}
+    for ax in axes[0]:
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, h)
+    fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=len(methods), fontsize=8, frameon=False)
     fig.suptitle("Time to first feasible robot: median, quartile bars (dashed: budget; a median beyond it is "
                  "not drawn)", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -462,7 +462,9 @@ def run_benchmark(out: str | Path, task_files: Sequence[str | Path], set_names: 
                      f"comparable with runs that had a core each")
     for note in notes:
         (log or (lambda m: print(m, file=sys.stderr)))(f"note: {note}")
-    executor = f"ray ({ray_address})" if ray_address else f"{workers or os.cpu_count()} worker processes"
+    n_workers = workers or os.cpu_count()
+    executor = (f"ray ({ray_address})" if ray_address
+                else f"{n_workers} worker process{'es' if n_workers != 1 else ''}")
     failures = []
     if todo:
         results = (_ray_results(todo, ray_address, workers) if ray_address

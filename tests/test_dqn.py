@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -159,3 +160,34 @@ def test_a_minute_of_training_beats_the_untrained_network(tmp_path):
     # the kept checkpoint is the one validation chose, and it loads for the reduced set
     net, blob = load_network(tmp_path / "run" / "best.pt", ms)
     assert blob["stats"]["best_validation"]["episodes"] == best["episodes"]
+
+
+
+SHIPPED = sorted(p.stem for p in (Path(dqn_train.__file__).parent / "dqn_weights").glob("*.pt"))
+
+
+def test_the_paper_catalogues_have_shipped_networks():
+    assert {"hebi-11", "hebi-16-torque"} <= set(SHIPPED)
+
+
+@pytest.mark.parametrize("set_name", SHIPPED)
+def test_shipped_network_repeats_its_recorded_validation(set_name):
+    """The shipped weights are the checkpoint their record says: graph search with them solves the recorded
+    validation sets (regenerated from the recorded seed) after the recorded number of evaluations."""
+    reg = registry()
+    record = json.loads((Path(dqn_train.__file__).parent / "dqn_weights" / f"{set_name}.json").read_text())
+    cfg, best = record["config"], record["best_validation"]
+    ms = reg.module_set(set_name)
+    assert cfg["modules"] == list(ms.names) and cfg["n_max"] == ms.n_max
+    val_rng = np.random.default_rng(cfg["validation_seed"])
+    tasks = [dqn_train.random_task(val_rng, cfg["validation_targets"], cfg["max_obstacles"], name=f"validation-{i}")
+             for i in range(cfg["validation_count"])]
+
+    def make_stack():
+        return EvaluatorStack([reg.evaluator("casadi-ik", seed=cfg["seed"])]
+                              + ([reg.evaluator("torque")] if cfg["torque"] else []))
+    # an evaluation budget only: what is found must not depend on this machine's speed
+    found, evaluations, _ = dqn_train.validate(reg.heuristic("dqn"), ms, make_stack, tasks,
+                                               cfg["validation_evaluations"], None)
+    assert found == best["found"]
+    assert evaluations == pytest.approx(best["evaluations_to_first"], abs=1e-9)
