@@ -403,9 +403,10 @@ def robot_png(evaluation, task, path, title=None) -> Path:
     bottom = 0.05 + 0.03 * math.ceil(n_legend / ncol)
     top = 0.87 - 0.02 * (head_lines - 1)
     # (title, elevation, azimuth, projection, left, width, zoom): matplotlib pads 3D axes generously, and an
-    # orthographic plan view needs more zoom than a perspective one to fill the same space.
+    # orthographic plan view needs more zoom than a perspective one to fill the same space. The plan view looks from
+    # 89.9 degrees, not 90: there mplot3d's view direction is parallel to its up vector and the projection overflows.
     views = [("oblique view", 24, -58, "persp", 0.0, 0.54, 1.02),
-             ("top view (looking down -z)", 90, -90, "ortho", 0.54, 0.46, 1.3)]
+             ("top view (looking down -z)", 89.9, -90, "ortho", 0.54, 0.46, 1.3)]
     for name, elev, azim, proj, left, width, zoom in views:
         ax = fig.add_axes((left, bottom, width, top - bottom), projection="3d", computed_zorder=False)
         ax.set_proj_type(proj, **({"focal_length": 0.6} if proj == "persp" else {}))
