@@ -51,9 +51,12 @@ def run_all(out: Path, sets, targets, methods, count, seed, budget, workers, pro
 
 
 def _quantile(times: list[float], q: float) -> float:
-    """Lower empirical quantile with unsolved sets as +inf: inf means the statistic is beyond the budget."""
-    xs = sorted(times)
-    return xs[min(len(xs) - 1, max(0, math.ceil(q * len(xs)) - 1))]
+    """An observed value (no interpolation), so that unsolved sets, +inf, give inf: beyond the budget."""
+    return float(np.quantile(times, q, method="inverted_cdf"))
+
+
+def _count(v: float):
+    return v if math.isinf(v) else int(v)
 
 
 def summarise(out: Path, reg=None) -> list[dict]:
@@ -75,7 +78,7 @@ def summarise(out: Path, reg=None) -> list[dict]:
                 rows.append({"set": set_dir.name, "module_types": n_types, "targets": int(cfg.name.split("-")[1]),
                              "method": method, "runs": len(rs), "found": sum(r["found"] for r in rs),
                              "first_seconds_q1": _quantile(t, 0.25), "first_seconds_median": _quantile(t, 0.5),
-                             "first_seconds_q3": _quantile(t, 0.75), "first_evaluations_median": _quantile(ev, 0.5),
+                             "first_seconds_q3": _quantile(t, 0.75), "first_evaluations_median": _count(_quantile(ev, 0.5)),
                              "budget_seconds": budget_s})
     return rows
 

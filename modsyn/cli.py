@@ -357,8 +357,8 @@ def train(set_name, heuristic, episodes, minutes, resume, seed, options, out):
 @click.option("--sets", "sets_dir", type=click.Path(file_okay=False), help="directory of task files")
 @click.option("--generate", nargs=2, type=int, metavar="SEED COUNT",
               help="generate COUNT protocol task sets from SEED into OUT/tasks")
-@click.option("--targets", "n_targets", type=int, default=10, show_default=True,
-              help="targets per generated task set (scaling studies; the protocol has 10)")
+@click.option("--targets", "n_targets", type=int,
+              help="targets per generated task set (default 10, the protocol's; for scaling studies)")
 @click.option("--budget", type=float, help="search seconds per run (default 300 unless --max-evaluations is given)")
 @click.option("--max-evaluations", type=int, help="complete robots evaluated per run at most")
 @click.option("--stop-at-first", is_flag=True,
@@ -378,9 +378,9 @@ def bench(set_names, methods, sets_dir, generate, n_targets, budget, max_evaluat
     from .search import Budget
     if bool(sets_dir) == bool(generate):
         raise UsageFailure("give the task sets: --sets DIR or --generate SEED COUNT (one of them)")
-    if n_targets != 10 and not generate:
+    if n_targets is not None and not generate:
         raise UsageFailure("--targets applies to --generate; task files given with --sets have their own targets")
-    task_files = generate_sets(out, *generate, n_targets) if generate else task_files_in(sets_dir)
+    task_files = generate_sets(out, *generate, n_targets or 10) if generate else task_files_in(sets_dir)
     if budget is None and max_evaluations is None:
         budget = 300.0
     summary = run_benchmark(out, task_files, set_names, methods, Budget(budget, max_evaluations, stop_at_first), seed,

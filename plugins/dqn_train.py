@@ -233,6 +233,16 @@ def hindsight_tasks(robot, task, evaluation, rng, cfg: Config, n_obstacles: int,
     return out
 
 
+def validation_set(seed: int, count: int, n_targets: int, max_obstacles: int) -> list[Task]:
+    """The task sets a run is validated on; the recorded seed regenerates them."""
+    rng = np.random.default_rng(seed)
+    return [random_task(rng, n_targets, max_obstacles, name=f"validation-{i}") for i in range(count)]
+
+
+def evaluator_stack(reg, seed: int, torque: bool) -> EvaluatorStack:
+    return EvaluatorStack([reg.evaluator("casadi-ik", seed=seed)] + ([reg.evaluator("torque")] if torque else []))
+
+
 def validate(heuristic, ms, stack_factory, tasks, evaluations: int, seconds: float):
     """The graph search on the validation tasks: (sets solved, mean evaluations to first, mean seconds to first)."""
     found, evals, secs = 0, [], []
@@ -275,8 +285,7 @@ def train(module_set="hebi-11", out: str | Path = "dqn-run", episodes: int | Non
     max_joints = max_joint_count(ms)
 
     def make_stack():
-        evs = [reg.evaluator("casadi-ik", seed=cfg.seed)] + ([reg.evaluator("torque")] if torque else [])
-        return EvaluatorStack(evs)
+        return evaluator_stack(reg, cfg.seed, torque)
 
     net = build_network(ms.n_max, len(ms), (5, 5, 5), cfg.hidden, cfg.channels)
     target_net = build_network(ms.n_max, len(ms), (5, 5, 5), cfg.hidden, cfg.channels)
@@ -301,9 +310,8 @@ def train(module_set="hebi-11", out: str | Path = "dqn-run", episodes: int | Non
         target_net.load_state_dict(net.state_dict())
 
     heuristic = DQNHeuristic.with_network(net, ms)
-    val_rng = np.random.default_rng(cfg.validation_seed)
-    val_tasks = validation_tasks or [random_task(val_rng, cfg.validation_targets, cfg.max_obstacles,
-                                                 name=f"validation-{i}") for i in range(cfg.validation_count)]
+    val_tasks = validation_tasks or validation_set(cfg.validation_seed, cfg.validation_count, cfg.validation_targets,
+                                                   cfg.max_obstacles)
 
     def checkpoint(path, extra=None):
         save_checkpoint(path, net, config_blob, {"stats": stats, **(extra or {})})

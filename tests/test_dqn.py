@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +18,7 @@ from modsyn.arrangement import random_arrangement
 from modsyn.evaluation import EvaluatorStack
 from modsyn.registry import registry
 from modsyn_plugins import dqn_train
-from modsyn_plugins.dqn import DQNHeuristic, build_network, load_network
+from modsyn_plugins.dqn import WEIGHTS, DQNHeuristic, build_network, load_network, weights_path
 
 
 @pytest.fixture(scope="module")
@@ -162,8 +161,7 @@ def test_a_minute_of_training_beats_the_untrained_network(tmp_path):
     assert blob["stats"]["best_validation"]["episodes"] == best["episodes"]
 
 
-
-SHIPPED = sorted(p.stem for p in (Path(dqn_train.__file__).parent / "dqn_weights").glob("*.pt"))
+SHIPPED = sorted(p.stem for p in WEIGHTS.glob("*.pt"))
 
 
 def test_the_paper_catalogues_have_shipped_networks():
@@ -175,17 +173,15 @@ def test_shipped_network_repeats_its_recorded_validation(set_name):
     """The shipped weights are the checkpoint their record says: graph search with them solves the recorded
     validation sets (regenerated from the recorded seed) after the recorded number of evaluations."""
     reg = registry()
-    record = json.loads((Path(dqn_train.__file__).parent / "dqn_weights" / f"{set_name}.json").read_text())
+    record = json.loads(weights_path(set_name).with_suffix(".json").read_text())
     cfg, best = record["config"], record["best_validation"]
     ms = reg.module_set(set_name)
     assert cfg["modules"] == list(ms.names) and cfg["n_max"] == ms.n_max
-    val_rng = np.random.default_rng(cfg["validation_seed"])
-    tasks = [dqn_train.random_task(val_rng, cfg["validation_targets"], cfg["max_obstacles"], name=f"validation-{i}")
-             for i in range(cfg["validation_count"])]
+    tasks = dqn_train.validation_set(cfg["validation_seed"], cfg["validation_count"], cfg["validation_targets"],
+                                     cfg["max_obstacles"])
 
     def make_stack():
-        return EvaluatorStack([reg.evaluator("casadi-ik", seed=cfg["seed"])]
-                              + ([reg.evaluator("torque")] if cfg["torque"] else []))
+        return dqn_train.evaluator_stack(reg, cfg["seed"], cfg["torque"])
     # an evaluation budget only: what is found must not depend on this machine's speed
     found, evaluations, _ = dqn_train.validate(reg.heuristic("dqn"), ms, make_stack, tasks,
                                                cfg["validation_evaluations"], None)
