@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -31,9 +32,9 @@ def load_data_file(path: Path) -> dict:
 def save_data_file(data: dict, path: Path) -> None:
     if path.suffix.lower() in (".yaml", ".yml"):
         import yaml
-        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        atomic_write(path, yaml.safe_dump(data, sort_keys=False))
     else:
-        path.write_text(json.dumps(data, indent=2) + "\n")
+        atomic_write(path, json.dumps(data, indent=2) + "\n")
 
 
 def json_default(o):
@@ -45,13 +46,31 @@ def json_default(o):
     raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
-def write_atomic(path: Path, text: str | bytes) -> None:
-    """Write to a temporary sibling, then rename: a killed process never leaves half a file."""
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)  # the only way to read the umask is to set it; done once, at import
+
+
+def atomic_write(path, data: bytes | str) -> None:
+    """Write to a temporary file in the same folder, fsync, then os.replace: a killed process (or a crash) leaves
+    either the old file or the new one, never half a file. The one home for atomic writes; text is UTF-8."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    if isinstance(text, bytes):
-        tmp.write_bytes(text)
-    else:
-        tmp.write_text(text)
-    os.replace(tmp, path)
+    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            # mkstemp makes the file private (0600); a result file gets the mode a plain open() would give it
+            os.fchmod(f.fileno(), 0o666 & ~_UMASK)
+            f.write(raw)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+write_atomic = atomic_write  # the earlier name, still used by modsyn/bench.py
