@@ -17,8 +17,8 @@ from modsyn import Arrangement, Robot, Target, Task
 from modsyn.arrangement import random_arrangement
 from modsyn.evaluation import EvaluatorStack
 from modsyn.registry import registry
-from modsyn_plugins import dqn_train
-from modsyn_plugins.dqn import WEIGHTS, DQNHeuristic, build_network, load_network, weights_path
+from modsyn_plugins.dqn import train as dqn_train
+from modsyn_plugins.dqn.heuristic import WEIGHTS, DQNHeuristic, build_network, load_network, weights_path
 
 
 @pytest.fixture(scope="module")

@@ -158,7 +158,7 @@ class ReplayBuffer:
 
 def rollout(net, tables: Tables, tasks, temperature: float, rng, torch) -> list[tuple[int, ...]]:
     """Build one arrangement per task, all at once, sampling modules from softmax(Q / temperature)."""
-    from modsyn_plugins.dqn import masked
+    from .heuristic import masked
     B = len(tasks)
     seqs = np.full((B, tables.n_max), -1, dtype=np.int64)
     lengths = np.zeros(B, dtype=np.int64)
@@ -266,7 +266,7 @@ def train(module_set="hebi-11", out: str | Path = "dqn-run", episodes: int | Non
     import torch
     from tqdm import tqdm
 
-    from modsyn_plugins.dqn import DQNHeuristic, build_network, masked, save_checkpoint
+    from .heuristic import DQNHeuristic, build_network, masked, save_checkpoint
 
     ms = module_set if not isinstance(module_set, str) else None
     cfg = Config(module_set=module_set if ms is None else ms.name, seed=seed, minutes=minutes, **overrides)

@@ -22,7 +22,7 @@ import numpy as np
 
 from modsyn.hookspecs import hookimpl
 
-WEIGHTS = Path(__file__).parent / "dqn_weights"
+WEIGHTS = Path(__file__).parent / "weights"
 
 
 def _torch():
@@ -112,7 +112,7 @@ class DQNHeuristic:
 
     @classmethod
     def train(cls, **kwargs):
-        from modsyn_plugins.dqn_train import train
+        from .train import train
         return train(**kwargs)
 
     @classmethod
@@ -153,7 +153,3 @@ class DQNHeuristic:
         past = len(task.targets) * task.cost(parent) if self.past_cost else 0.0
         return np.array([q[c.indices[-1]] for c in children]) - past
 
-
-@hookimpl
-def modsyn_heuristics():
-    return [DQNHeuristic]
