@@ -39,6 +39,14 @@ def friendly(fn):
     return wrapper
 
 
+def __getattr__(name):
+    # modsyn/bench.py imports default_evaluators from here until it takes it from modsyn.evaluation (its home)
+    if name == "default_evaluators":
+        from .evaluation import default_evaluators
+        return default_evaluators
+    raise AttributeError(name)
+
+
 def _registry():
     from .registry import registry
     return registry()
@@ -145,7 +153,7 @@ def tasks_check(files):
 
 # -- evaluation ------------------------------------------------------------------------------------------------------
 def _evaluator_stack(reg, names, module_set, options=()):
-    from .evaluation import EvaluatorStack
+    from .evaluation import EvaluatorStack, default_evaluators
     names = list(names) or default_evaluators(module_set)
     opts = _parse_options(options, "evaluator")
     stack = []
@@ -157,14 +165,6 @@ def _evaluator_stack(reg, names, module_set, options=()):
     if unused:
         raise UsageFailure(f"no chosen evaluator has option(s) {', '.join(sorted(unused))}")
     return EvaluatorStack(stack)
-
-
-def default_evaluators(module_set) -> list[str]:
-    """IK always; the torque check where the catalogue's actuators have finite torque limits and asks for it."""
-    names = ["casadi-ik"]
-    if "torque" in module_set.name:
-        names.append("torque")
-    return names
 
 
 def _resolve_set(reg, set_name, task):

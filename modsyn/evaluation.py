@@ -114,3 +114,9 @@ class EvaluatorStack:
         dt = time.perf_counter() - t0
         self.seconds += dt
         return [replace(r, evaluators=self.names, seconds=dt / len(pairs)) for r in results]
+
+
+def default_evaluators(module_set) -> list[str]:
+    """The evaluator stack a catalogue's hardware needs: reach (IK) always, then the checks its data declares
+    (`ModuleSet.checks`, e.g. `["torque"]` where the actuators' peak torques must be respected)."""
+    return ["casadi-ik", *module_set.checks]

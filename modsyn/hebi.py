@@ -128,7 +128,8 @@ def hebi_16_torque() -> ModuleSet:
         x5_link("link-0.375-twist", 0.375, math.pi / 2),
     ]
     return ModuleSet("hebi-16-torque", hebi_11().modules + tuple(extra),
-                     description="hebi-11 plus X8-16 and four more links; actuator torque limits checked")
+                     description="hebi-11 plus X8-16 and four more links; actuator torque limits checked",
+                     checks=("torque",))
 
 
 def write_catalogues(folder: Path | None = None) -> None:

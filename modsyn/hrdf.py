@@ -32,7 +32,7 @@ import numpy as np
 from . import hebi
 from .arrangement import Arrangement
 from .module import Module, Origin, matrix_rpy
-from .moduleset import N_MAX, ModuleSet
+from .moduleset import N_MAX, ModuleSet, hardware_checks
 
 VERSIONS = ("1.0.0", "1.1.0", "1.2.0", "1.3.0", "1.4.0", "1.5.0", "1.6.0")
 # end-effector elements and the robot description arrived in 1.2.0; nothing this writer uses is newer
@@ -525,7 +525,8 @@ def import_hrdf(paths: Iterable[str | Path], name: str, description: str = "", n
     longest = max(len(c) for c in chains)
     n_max = int(n_max) if n_max is not None else max(N_MAX, longest)
     files = ", ".join(p.name for p in paths)
-    ms = ModuleSet(name, ordered, n_max, description or f"HEBI modules of {files} (HRDF import)")
+    ms = ModuleSet(name, ordered, n_max, description or f"HEBI modules of {files} (HRDF import)",
+                   checks=hardware_checks(ordered))
     arrangements, problems = [], []
     for chain in chains:
         try:

@@ -1,6 +1,7 @@
 """Catalogues: an ordered set of modules (the index is the DQN action) and the connection rule between them."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -12,6 +13,12 @@ from .files import load_data_file, save_data_file
 from .module import Module
 
 N_MAX = 16
+
+
+def hardware_checks(modules: Iterable[Module]) -> tuple[str, ...]:
+    """The checks an imported kit's hardware needs: torque limits where any actuator declares a finite peak torque
+    (the importers' rule; a hand-written catalogue states its `checks` itself)."""
+    return ("torque",) if any(m.joint is not None and math.isfinite(m.joint.peak_torque) for m in modules) else ()
 
 
 @dataclass(frozen=True)
@@ -33,14 +40,16 @@ class ModuleSet:
     n_max: int = N_MAX
     description: str = ""
     version: str = "1"
+    checks: tuple[str, ...] = ()
 
     def __init__(self, name: str, modules: Iterable[Module], n_max: int = N_MAX, description: str = "",
-                 version: str = "1"):
+                 version: str = "1", checks: Iterable[str] = ()):
         object.__setattr__(self, "name", name)
         object.__setattr__(self, "modules", tuple(modules))
         object.__setattr__(self, "n_max", int(n_max))
         object.__setattr__(self, "description", description)
         object.__setattr__(self, "version", str(version))
+        object.__setattr__(self, "checks", tuple(checks))
         names = [m.name for m in self.modules]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
@@ -116,29 +125,34 @@ class ModuleSet:
     def subset(self, names: Iterable[str], name: str | None = None, n_max: int | None = None) -> "ModuleSet":
         """A smaller catalogue (same modules, same rules), e.g. for brute-force checks or quick training."""
         keep = [self[n] for n in names]
-        return ModuleSet(name or f"{self.name}-subset", keep, n_max or self.n_max, self.description, self.version)
+        return ModuleSet(name or f"{self.name}-subset", keep, n_max or self.n_max, self.description, self.version,
+                         self.checks)
 
     # -- data files ------------------------------------------------------------------------------------------------
     def to_dict(self) -> dict:
         return {"name": self.name, "description": self.description, "version": self.version, "n_max": self.n_max,
-                "modules": [m.to_dict() for m in self.modules]}
+                "checks": list(self.checks), "modules": [m.to_dict() for m in self.modules]}
 
     @classmethod
     def from_dict(cls, d: dict, resolve=None) -> "ModuleSet":
         """`resolve(name) -> ModuleSet` looks up the set named by an `extends` key."""
-        known = {"name", "description", "version", "n_max", "modules", "extends"}
+        known = {"name", "description", "version", "n_max", "checks", "modules", "extends"}
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"module set {d.get('name', '?')}: unknown key(s) {', '.join(sorted(unknown))}")
         if "name" not in d:
             raise ValueError("module set: missing key 'name'")
         modules: list[Module] = []
+        checks: tuple = ()
         if "extends" in d:
             if resolve is None:
                 raise ValueError(f"module set {d['name']}: 'extends' needs a way to look up {d['extends']!r}")
-            modules.extend(resolve(d["extends"]).modules)
+            parent = resolve(d["extends"])
+            modules.extend(parent.modules)
+            checks = parent.checks
         modules.extend(Module.from_dict(m) for m in d.get("modules", []))
-        return cls(d["name"], modules, d.get("n_max", N_MAX), d.get("description", ""), d.get("version", "1"))
+        return cls(d["name"], modules, d.get("n_max", N_MAX), d.get("description", ""), d.get("version", "1"),
+                   d.get("checks", checks))
 
     @classmethod
     def load(cls, path: str | Path, resolve=None) -> "ModuleSet":

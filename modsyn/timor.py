@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .module import Joint, Module, Origin, Shape, matrix_rpy
-from .moduleset import N_MAX, ModuleSet
+from .moduleset import N_MAX, ModuleSet, hardware_checks
 
 RX_PI = np.diag([1.0, -1.0, -1.0, 1.0])
 GENDERS = {"f": "f", "female": "f", "m": "m", "male": "m", "h": "h", "hermaphroditic": "h"}
@@ -305,7 +305,8 @@ def import_timor(source: str | Path | list, name: str, description: str = "", n_
         raise TimorImportError("no supported module in the database")
     label = (Path(source).parent.name or Path(source).stem) if isinstance(source, (str, Path)) else "(in memory)"
     try:
-        ms = ModuleSet(name, modules, n_max, description or f"Timor module database {label} ({len(data)} modules)")
+        ms = ModuleSet(name, modules, n_max, description or f"Timor module database {label} ({len(data)} modules)",
+                       checks=hardware_checks(modules))
     except ValueError as e:
         raise TimorImportError(str(e)) from None
     return TimorImport(ms, tuple(skipped))
