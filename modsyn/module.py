@@ -13,6 +13,75 @@ from typing import Any
 import numpy as np
 
 KINDS = ("base", "actuator", "link", "bracket", "end_effector")
+MODULE_KEYS = {"name", "kind", "inputs", "output", "transform", "mass", "com", "inertia", "joint", "shapes",
+               "description"}
+
+# Physical bounds of catalogue data: beyond them a value is a typo or an overflow, not hardware.
+MAX_LENGTH = 100.0       # m: offsets, centres of mass, shape dimensions
+MAX_ANGLE = 4 * math.pi  # rad: rpy angles and joint limits (two turns either way)
+MAX_MASS = 1000.0        # kg per module
+MAX_INERTIA = 1.0e4      # kg m^2
+MAX_TORQUE = 1.0e5       # Nm
+MAX_VELOCITY = 1.0e4     # rad/s
+
+
+class FieldError(ValueError):
+    """Malformed catalogue data: `field` is the offending field (relative to the value being read), `problem` why."""
+
+    def __init__(self, field_name: str, problem: str):
+        self.field, self.problem = field_name, problem
+        super().__init__(f"{field_name}: {problem}" if field_name else problem)
+
+
+def _show(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _join(where: str, key) -> str:
+    return f"{where}.{key}" if where else str(key)
+
+
+def mapping(d, where: str, known: set[str]) -> dict:
+    if not isinstance(d, dict):
+        raise FieldError(where, f"expected a mapping, got {_show(d)}")
+    unknown = sorted(str(k) for k in set(d) - known)
+    if unknown:
+        raise FieldError(_join(where, unknown[0]), f"unknown key (known: {', '.join(sorted(known))})")
+    return d
+
+
+def required(d: dict, key: str, where: str):
+    if key not in d:
+        raise FieldError(_join(where, key), "required")
+    return d[key]
+
+
+def number(value, where: str, lo: float = -math.inf, hi: float = math.inf, positive: bool = False) -> float:
+    """A JSON number (not a bool, not a string), finite, within [lo, hi] (and > 0 where `positive`)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise FieldError(where, f"expected a number, got {_show(value)}")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise FieldError(where, f"number too large: {_show(value)}") from None
+    if not math.isfinite(x):
+        raise FieldError(where, f"must be finite, got {x}")
+    if not lo <= x <= hi or (positive and not x > 0):
+        raise FieldError(where, f"must be {'> 0 and ' if positive else ''}within [{lo:g}, {hi:g}], got {x:g}")
+    return x
+
+
+def vector(value, n: int, where: str, lo: float, hi: float, positive: bool = False) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise FieldError(where, f"expected a list of {n} numbers, got {_show(value)}")
+    return tuple(number(v, f"{where}[{k}]", lo, hi, positive) for k, v in enumerate(value))
+
+
+def connector(value, where: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise FieldError(where, f"a connector type is a non-empty string, got {_show(value)}")
+    return value
 
 
 def rpy_matrix(rpy) -> np.ndarray:
@@ -65,6 +134,12 @@ class Origin:
     def matrix(self) -> np.ndarray:
         return homogeneous(self.xyz, self.rpy)
 
+    @classmethod
+    def from_dict(cls, d, where: str) -> "Origin":
+        d = mapping(d, where, {"xyz", "rpy"})
+        return cls(vector(d.get("xyz", [0.0] * 3), 3, _join(where, "xyz"), -MAX_LENGTH, MAX_LENGTH),
+                   vector(d.get("rpy", [0.0] * 3), 3, _join(where, "rpy"), -MAX_ANGLE, MAX_ANGLE))
+
     def to_dict(self) -> dict:
         return {"xyz": list(self.xyz), "rpy": list(self.rpy)}
 
@@ -99,18 +174,21 @@ class Shape:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Shape":
+    def from_dict(cls, d, where: str = "shape") -> "Shape":
+        d = mapping(d, where, {"type", "size", "radius", "length", "origin"})
         t = d.get("type")
+        if t not in cls.DIMS:
+            raise FieldError(f"{where}.type", f"expected one of {', '.join(cls.DIMS)}, got {_show(t)}")
+        keys = {"box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length"),
+                "capsule": ("radius", "length")}[t]
+        extra = set(d) - set(keys) - {"type", "origin"}
+        if extra:
+            raise FieldError(f"{where}.{sorted(extra)[0]}", f"not a dimension of a {t}")
         if t == "box":
-            dims = d["size"]
-        elif t == "sphere":
-            dims = [d["radius"]]
-        elif t in ("cylinder", "capsule"):
-            dims = [d["radius"], d["length"]]
+            dims = vector(required(d, "size", where), 3, f"{where}.size", 0.0, MAX_LENGTH, positive=True)
         else:
-            raise ValueError(f"shape type {t!r}: expected one of box, cylinder, capsule, sphere")
-        o = d.get("origin", {})
-        return cls(t, tuple(dims), Origin(o.get("xyz", (0, 0, 0)), o.get("rpy", (0, 0, 0))))
+            dims = tuple(number(required(d, k, where), f"{where}.{k}", 0.0, MAX_LENGTH, positive=True) for k in keys)
+        return cls(t, dims, Origin.from_dict(d.get("origin", {}), f"{where}.origin"))
 
 
 @dataclass(frozen=True)
@@ -127,6 +205,30 @@ class Joint:
             raise ValueError(f"joint limits must be finite with lower <= upper, got [{self.lower}, {self.upper}]")
         if not self.peak_torque > 0:
             raise ValueError(f"joint peak_torque must be positive, got {self.peak_torque}")
+
+    @classmethod
+    def from_dict(cls, d, where: str) -> "Joint":
+        """Limits default to [-pi, pi]; a missing peak_torque or max_velocity means none is declared (unlimited)."""
+        d = mapping(d, where, {"lower", "upper", "peak_torque", "max_velocity"})
+        lower = number(d.get("lower", -math.pi), _join(where, "lower"), -MAX_ANGLE, MAX_ANGLE)
+        upper = number(d.get("upper", math.pi), _join(where, "upper"), -MAX_ANGLE, MAX_ANGLE)
+        if lower > upper:
+            raise FieldError(_join(where, "upper"), f"must be >= lower ({lower:g}), got {upper:g}")
+        torque = d.get("peak_torque")
+        velocity = d.get("max_velocity")
+        return cls(lower, upper,
+                   math.inf if torque is None else number(torque, _join(where, "peak_torque"), 0, MAX_TORQUE, True),
+                   math.inf if velocity is None else number(velocity, _join(where, "max_velocity"), 0, MAX_VELOCITY,
+                                                            True))
+
+    def to_dict(self) -> dict:
+        # an undeclared (infinite) limit is left out: JSON has no infinity
+        d = {"lower": self.lower, "upper": self.upper}
+        if math.isfinite(self.peak_torque):
+            d["peak_torque"] = self.peak_torque
+        if math.isfinite(self.max_velocity):
+            d["max_velocity"] = self.max_velocity
+        return d
 
 
 @dataclass(frozen=True)
@@ -195,36 +297,61 @@ class Module:
             "inertia": list(self.inertia),
         }
         if self.joint is not None:
-            j = self.joint
-            d["joint"] = {"lower": j.lower, "upper": j.upper, "peak_torque": j.peak_torque,
-                          "max_velocity": j.max_velocity}
+            d["joint"] = self.joint.to_dict()
         d["shapes"] = [s.to_dict() for s in self.shapes]
         if self.description:
             d["description"] = self.description
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Module":
-        known = {"name", "kind", "inputs", "output", "transform", "mass", "com", "inertia", "joint", "shapes",
-                 "description"}
-        name = d.get("name", "?")
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"module {name}: unknown key(s) {', '.join(sorted(unknown))}")
-        for key in ("name", "kind"):
-            if key not in d:
-                raise ValueError(f"module {name}: missing key {key!r}")
-        t = d.get("transform", {})
-        j = d.get("joint")
+    def from_dict(cls, d) -> "Module":
+        """A module from catalogue data, strictly: required fields required, numbers JSON numbers within the bounds
+        above. Errors are `FieldError`s whose field is relative to the module (e.g. `joint.lower`)."""
+        d = mapping(d, "", MODULE_KEYS)
+        name = required(d, "name", "")
+        if not isinstance(name, str) or not name or any(c.isspace() for c in name) or ">" in name:
+            raise FieldError("name", f"a non-empty word without spaces or '>', got {_show(name)}")
+        kind = required(d, "kind", "")
+        if kind not in KINDS:
+            raise FieldError("kind", f"expected one of {', '.join(KINDS)}, got {_show(kind)}")
+        if kind == "base":
+            inputs = d.get("inputs", [])
+            if inputs != []:
+                raise FieldError("inputs", "a base has no input connector (leave it out or give [])")
+        else:
+            inputs = required(d, "inputs", "")
+            if not isinstance(inputs, list) or not inputs:
+                raise FieldError("inputs", f"a non-empty list of connector types, got {_show(inputs)}")
+            for k, t in enumerate(inputs):
+                connector(t, f"inputs[{k}]")
+            if len(set(inputs)) != len(inputs):
+                raise FieldError("inputs", f"a connector type is listed twice: {inputs}")
+        if kind == "end_effector":
+            output = d.get("output")
+            if output is not None:
+                raise FieldError("output", "an end-effector has no output connector (leave it out or give null)")
+        else:
+            output = connector(required(d, "output", ""), "output")
         joint = None
-        if j is not None:
-            joint = Joint(float(j.get("lower", -math.pi)), float(j.get("upper", math.pi)),
-                          float(j.get("peak_torque", math.inf)), float(j.get("max_velocity", math.inf)))
+        if kind == "actuator":
+            joint = Joint.from_dict(required(d, "joint", ""), "joint")
+        elif "joint" in d:
+            raise FieldError("joint", f"only an actuator has a joint, this is a {kind}")
+        shapes = d.get("shapes", [])
+        if not isinstance(shapes, list):
+            raise FieldError("shapes", f"expected a list of shapes, got {_show(shapes)}")
+        description = d.get("description", "")
+        if not isinstance(description, str):
+            raise FieldError("description", f"expected a string, got {_show(description)}")
+        inertia = vector(d.get("inertia", [0.0] * 6), 6, "inertia", -MAX_INERTIA, MAX_INERTIA)
+        if min(inertia[:3]) < 0:
+            raise FieldError("inertia", f"the moments Ixx, Iyy, Izz must be >= 0, got {list(inertia[:3])}")
         return cls(
-            name=d["name"], kind=d["kind"], inputs=tuple(d.get("inputs", ())), output=d.get("output"),
-            transform=Origin(t.get("xyz", (0, 0, 0)), t.get("rpy", (0, 0, 0))),
-            mass=float(d.get("mass", 0.0)), com=tuple(d.get("com", (0, 0, 0))),
-            inertia=tuple(d.get("inertia", (0,) * 6)), joint=joint,
-            shapes=tuple(Shape.from_dict(s) for s in d.get("shapes", ())),
-            description=d.get("description", ""),
+            name=name, kind=kind, inputs=tuple(inputs), output=output,
+            transform=Origin.from_dict(d.get("transform", {}), "transform"),
+            mass=number(required(d, "mass", ""), "mass", 0.0, MAX_MASS),
+            com=vector(d.get("com", [0.0] * 3), 3, "com", -MAX_LENGTH, MAX_LENGTH),
+            inertia=inertia, joint=joint,
+            shapes=tuple(Shape.from_dict(sh, f"shapes[{k}]") for k, sh in enumerate(shapes)),
+            description=description,
         )

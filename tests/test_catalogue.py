@@ -10,6 +10,7 @@ import yaml
 
 from modsyn import Arrangement, Joint, Module, ModuleSet, Origin, Robot
 from modsyn.arrangement import random_arrangement
+from modsyn.moduleset import CatalogueError
 from modsyn.hookspecs import hookimpl
 from modsyn.registry import Registry, make_plugin_manager
 
@@ -253,7 +254,7 @@ MINI = {
     "description": "two joints and a tool",
     "n_max": 7,
     "modules": [
-        {"name": "floor", "kind": "base", "output": "m"},
+        {"name": "floor", "kind": "base", "output": "m", "mass": 0.0},
         {"name": "motor", "kind": "actuator", "inputs": ["m", "l"], "output": "f",
          "transform": {"xyz": [0, 0, 0.05]}, "mass": 0.3, "joint": {"lower": -1.0, "upper": 2.0, "peak_torque": 5.0}},
         {"name": "arm", "kind": "link", "inputs": ["f"], "output": "l", "transform": {"xyz": [0.2, 0, 0]},
@@ -316,7 +317,7 @@ def test_bad_module_set_files_refused(tmp_path):
     bad = dict(MINI, colour="red")
     p = tmp_path / "bad.json"
     p.write_text(json.dumps(bad))
-    with pytest.raises(ValueError, match="unknown key.*colour"):
+    with pytest.raises(CatalogueError, match=r"bad\.json: colour: unknown key"):
         ModuleSet.load(p)
     dup = dict(MINI, modules=MINI["modules"] + [MINI["modules"][2]])
     with pytest.raises(ValueError, match="duplicate module name.*arm"):
