@@ -6,6 +6,9 @@ is the output frame of the j-th actuator at zero angle. FK of the tip:
     T_tip(q) = F[0] Rz(q_1) F[1] Rz(q_2) ... Rz(q_n) F[n]
 
 where F[j] is the fixed transform from body j's frame to the next joint frame (or to the tip, for j = n).
+
+A base pose B (the task's, 4x4; identity by default) places body 0 in the world: F[0], and the shapes, inertias and
+module frames of body 0, are then B times their pose on the base, so every model built from the chain stands there.
 """
 from __future__ import annotations
 
@@ -43,11 +46,13 @@ class Chain:
     inertias: tuple[PlacedInertia, ...]
     shapes: tuple[PlacedShape, ...]
     module_frames: tuple[tuple[int, np.ndarray], ...]  # (body, input-frame pose in body) per module
+    base: np.ndarray | None = None         # the base pose in the world; None is the origin
 
     @classmethod
-    def of(cls, arrangement: Arrangement) -> "Chain":
+    def of(cls, arrangement: Arrangement, base=None) -> "Chain":
         fixed, joint_modules, inertias, shapes, frames = [], [], [], [], []
-        body, T = 0, np.eye(4)
+        body = 0
+        T = np.eye(4) if base is None else np.array(base, dtype=float)
         for k, m in enumerate(arrangement.modules):
             frames.append((body, T.copy()))
             R = T[:3, :3]
@@ -62,7 +67,8 @@ class Chain:
                 joint_modules.append(k)
                 body, T = body + 1, np.eye(4)
         fixed.append(T)
-        return cls(arrangement, tuple(fixed), tuple(joint_modules), tuple(inertias), tuple(shapes), tuple(frames))
+        return cls(arrangement, tuple(fixed), tuple(joint_modules), tuple(inertias), tuple(shapes), tuple(frames),
+                   None if base is None else np.array(base, dtype=float))
 
     @property
     def n_joints(self) -> int:
@@ -92,7 +98,8 @@ class Chain:
     @cached_property
     def reach(self) -> float:
         """An upper bound on the distance from the base origin to the tip: the sum of the fixed offsets."""
-        return float(sum(np.linalg.norm(F[:3, 3]) for F in self.fixed))
+        first = self.fixed[0] if self.base is None else np.linalg.solve(self.base, self.fixed[0])
+        return float(np.linalg.norm(first[:3, 3]) + sum(np.linalg.norm(F[:3, 3]) for F in self.fixed[1:]))
 
     def fk(self, q) -> np.ndarray:
         """Tip pose by the chain product (plain numpy; the reference the other models are checked against)."""
@@ -103,3 +110,15 @@ class Chain:
             Rz = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
             T = T @ Rz @ self.fixed[j + 1]
         return T
+
+
+def within_torque_limits(torques, peak_torque, margin: float = 1.0) -> bool:
+    """The torque-limit test of every check and evaluator: each |tau_j| within margin x its actuator's peak torque
+    (an infinite peak never binds)."""
+    return bool(np.all(np.abs(np.asarray(torques, dtype=float)) <= np.asarray(peak_torque, dtype=float) * margin))
+
+
+def torque_overload(torques, peak_torque, margin: float = 1.0) -> float:
+    """The largest relative overload max_j |tau_j| / (margin x peak_j) - 1, or 0 when all are within limits."""
+    limit = np.asarray(peak_torque, dtype=float) * margin
+    return float(np.max(np.abs(np.asarray(torques, dtype=float)) / limit - 1.0, initial=0.0))

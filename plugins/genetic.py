@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from modsyn.arrangement import Arrangement
-from modsyn.chain import Chain
+from modsyn.chain import Chain, torque_overload
 from modsyn.hookspecs import hookimpl
 
 CROSSOVERS = ("uniform", "one-point")
@@ -111,7 +111,7 @@ class Genetic:
     # -- fitness ---------------------------------------------------------------------------------------------------
     def penalty(self, evaluation, task, torque_margin: float = 1.0) -> float:
         total = 0.0
-        limits = None
+        peak = None
         for t in evaluation.targets:
             if t.reached:
                 continue
@@ -120,9 +120,9 @@ class Genetic:
                 continue
             err = t.position_error / task.eps_p + t.axis_error / task.eps_n
             if t.failure == "torque" and t.torques is not None:
-                if limits is None:
-                    limits = Chain.of(evaluation.arrangement).peak_torque * torque_margin
-                err += float(np.max(np.abs(t.torques) / limits - 1.0, initial=0.0))
+                if peak is None:
+                    peak = Chain.of(evaluation.arrangement).peak_torque
+                err += torque_overload(t.torques, peak, torque_margin)
             total += 1.0 + min(self.error_cap, err)
         return evaluation.cost + self.error_weight * total
 

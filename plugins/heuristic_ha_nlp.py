@@ -7,7 +7,7 @@ and the tool axis as in the reach function). Then
     h(A) = -(cost(A) + c * sum_i max(0, d_i - r_rem(A)))
 
 where r_rem(A) bounds the reach that the modules still allowed can add: the largest sum of module offsets over the
-module sequences that can still complete A within n_max (dynamic programming over the connection rule), so a
+module sequences that can still complete A within n_max (`modsyn.bounds.remaining_reach`), so a
 shortfall the remaining modules could close costs nothing.
 c (default 1 per metre) puts a metre of shortfall on the scale of the cost weights (a 7-joint HEBI arm costs ~0.6).
 Like the original, it ignores obstacles.
@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from modsyn import casadi_chain as cc
+from modsyn.bounds import remaining_reach
 from modsyn.chain import Chain
 from modsyn.hookspecs import hookimpl
 
@@ -39,12 +40,9 @@ class HaNLP:
 
     @staticmethod
     def remaining_reach(arrangement) -> float:
-        """Largest sum of module offsets that the slots left can still add, ending with an end-effector (dynamic
-        programming over the connection rule); by the triangle inequality it bounds the extra reach."""
-        if arrangement.complete:
-            return 0.0
-        table = _reach_table(arrangement.module_set)
-        return float(table[arrangement.module_set.n_max - len(arrangement), arrangement.indices[-1]])
+        """Largest sum of module offsets that the slots left can still add, ending with an end-effector (the core's
+        dynamic programming over the connection rule); by the triangle inequality it bounds the extra reach."""
+        return remaining_reach(arrangement)
 
     def prepare(self, module_set, task) -> None:
         cc.batched_solver(7, 0, False, self.iterations, 1)
@@ -83,24 +81,6 @@ class HaNLP:
         shortfall = np.maximum(0.0, d - r_rem[:, None]).sum(axis=1)
         cost = np.array([task.cost(c) for c in children])
         return -(cost + self.c * shortfall)
-
-
-_tables: dict = {}
-
-
-def _reach_table(ms) -> np.ndarray:
-    """best[k, i]: the largest offset sum of at most k more modules after module i, the last an end-effector."""
-    key = (ms.name, ms.names, ms.n_max)
-    if key not in _tables:
-        off = np.array([np.linalg.norm(m.transform.xyz) for m in ms.modules])
-        best = np.full((ms.n_max + 1, len(ms)), -np.inf)
-        for k in range(1, ms.n_max + 1):
-            for i in range(len(ms)):
-                for j in np.flatnonzero(ms.follows[i]):
-                    v = off[j] + (0.0 if ms.is_end_effector[j] else best[k - 1, j])
-                    best[k, i] = max(best[k, i], v)
-        _tables[key] = best
-    return _tables[key]
 
 
 @hookimpl

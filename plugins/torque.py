@@ -3,8 +3,7 @@ against each actuator's peak torque. Where the IK winner is overloaded, the othe
 tried (collision-checked first); a target with none within limits is not reached."""
 from __future__ import annotations
 
-import numpy as np
-
+from modsyn.chain import within_torque_limits
 from modsyn.evaluation import Evaluation, TargetResult
 from modsyn.hookspecs import hookimpl
 
@@ -16,32 +15,29 @@ class Torque:
 
     def __init__(self, registry=None, margin=1.0):
         self.margin = float(margin)
-        self.count = 0
 
     def evaluate(self, robot, task, previous=None) -> Evaluation:
         if previous is None:
             raise ValueError("the torque evaluator checks IK solutions: put an IK evaluator (casadi-ik) before it")
-        self.count += 1
-        limit = robot.chain.peak_torque * self.margin
+        robot = robot.for_task(task)  # at the task's base pose: gravity acts in the world
+        peak = robot.chain.peak_torque
         checker = robot.collision_checker_for(task)
         out = []
         for r in previous.targets:
             tau = robot.gravity_torques(r.joint_angles, task.payload)
-            if not r.reached or np.all(np.abs(tau) <= limit):
+            if not r.reached or within_torque_limits(tau, peak, self.margin):
                 out.append(TargetResult(r.reached, r.joint_angles, r.position_error, r.axis_error, r.penetration,
-                                        tau, r.failure, r.alternatives))
+                                        tau, r.failure, r.alternatives, r.orientation_error))
                 continue
             found = None
             for k, q in enumerate(r.alternatives):
                 t2 = robot.gravity_torques(q, task.payload)
-                if np.all(np.abs(t2) <= limit) and not checker.collides(q):
-                    T = robot.fk(q)
-                    p, n = task.targets[len(out)].position, task.targets[len(out)].axis
-                    found = TargetResult(True, q, float(np.linalg.norm(T[:3, 3] - p)), 1.0 - float(T[:3, 2] @ n),
-                                         0.0, t2, "", r.alternatives[k + 1:])
+                if within_torque_limits(t2, peak, self.margin) and not checker.collides(q):
+                    ep, ea, er = task.targets[len(out)].errors(robot.fk(q))
+                    found = TargetResult(True, q, ep, ea, 0.0, t2, "", r.alternatives[k + 1:], er)
                     break
             out.append(found or TargetResult(False, r.joint_angles, r.position_error, r.axis_error, r.penetration,
-                                             tau, "torque", []))
+                                             tau, "torque", [], r.orientation_error))
         return Evaluation(previous.arrangement, out, previous.cost, previous.evaluators + (self.name,))
 
 

@@ -12,7 +12,8 @@ from modsyn.search import Budget, search
 from modsyn.task import Target, Task, random_task
 
 import small_tasks as st
-from modsyn_plugins.exhaustive import Exhaustive, Pruner
+from modsyn.bounds import Pruner
+from modsyn_plugins.exhaustive import Exhaustive
 from modsyn_plugins.genetic import Genetic
 
 TASK_NAMES = list(st.TASKS)
@@ -52,10 +53,10 @@ def test_enumeration_agrees_with_the_arrangement_tree():
     assert by_rule == by_tree and len(by_rule) == 104
     pruner = Pruner(task, ms)
     assert pruner.completions(Arrangement(ms)) == len(by_rule)
-    # the searcher's reach is the core's, for partial arrangements too
+    # counted by the rule directly, subtree by subtree
     for a in by_rule:
         for p in prefixes(a):
-            assert pruner.reach(p.indices) == pytest.approx(Chain.of(p).reach, abs=1e-12)
+            assert pruner.completions(p) == sum(b.indices[:len(p)] == p.indices for b in by_rule)
 
 
 # -- exhaustive ----------------------------------------------------------------------------------------------------
@@ -97,8 +98,8 @@ def test_incremental_checks_agree_with_the_definitions(name):
     for idx in nodes:
         if idx and (ms.is_end_effector[idx[-1]] or pruner.reason(Arrangement(ms, idx)) is not None):
             continue
-        for child, cost, bound, why in pruner.expand(idx):
-            a = Arrangement(ms, child)
+        for a, cost, bound, why in pruner.expand(Arrangement(ms, idx)):
+            child = a.indices
             assert why == pruner.reason(a), a
             assert cost == task.cost(a)
             if why is None:

@@ -1,0 +1,337 @@
+"""Bounds over the module tree: what the completions of a partial arrangement can add, and the necessary conditions
+of feasibility that rule arrangements out before any IK.
+
+`Completions(module_set)` is the one dynamic programming over the connection rule. A state is (last module, length):
+the action mask (`Arrangement.valid_next`) depends on nothing else, so one representative arrangement per state
+gives the rule, and every question about "the completions of a node" is a recursion over states:
+
+- `count(last, length)`: how many complete arrangements extend the node (itself included when complete);
+- `max_reach(last, length)`: the largest sum of module offsets a completion appends (-inf if none exists);
+- `max_joints(last, length)` / `max_joints_of(module_set)`: most actuators a completion appends / any robot holds;
+- `frontier(last, length, w_joints, w_mass)`: the Pareto front of (offset appended, cost added) over completions,
+  from which `least_cost(..., reach_needed)` reads the least cost a completion appending enough offset must add.
+
+`Pruner(task, module_set, evaluator_names, torque_margin)` holds the necessary checks (length, base, torque) and the
+lower bound on the cost of a node's cheapest completion that can pass them. A searcher that discards only nodes the
+checks fail, or whose bound reaches the cost of a feasible robot already found, never loses an improvement, and the
+least bound over its open nodes is a certified lower bound on the cheapest feasible cost (relative to the
+evaluators' verdict: every arrangement cheaper than it has been evaluated infeasible or ruled out by a check).
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from functools import lru_cache
+
+import coal
+import numpy as np
+
+from .arrangement import Arrangement
+from .chain import Chain, within_torque_limits
+from .robot import coal_shape
+
+GRAVITY = 9.81  # pinocchio's default, which the torque evaluator uses
+CHECKS = ("length", "base", "torque")
+# geometric slack in favour of keeping a robot, so that rounding never decides a check against a feasible one
+SLACK = 1e-9
+
+
+class Completions:
+    """Dynamic programming over the connection rule of one catalogue (see the module docstring). Use
+    `Completions.of(module_set)`, which keeps one per catalogue."""
+
+    def __init__(self, module_set):
+        self.ms = ms = module_set
+        self.offsets = np.array([float(np.linalg.norm(m.transform.matrix[:3, 3])) for m in ms.modules])
+        root = Arrangement(ms)
+        self._next: dict[tuple, np.ndarray] = {(None, 0): np.flatnonzero(root.valid_next())}
+        layer = [root.append(int(b)) for b in self._next[(None, 0)]]
+        while layer:
+            grown = []
+            for a in layer:
+                state = (a.indices[-1], len(a))
+                if state in self._next:
+                    continue
+                self._next[state] = np.flatnonzero(a.valid_next())
+                grown.extend(a.append(int(j)) for j in self._next[state] if (int(j), len(a) + 1) not in self._next)
+            layer = grown
+        self._count = lru_cache(maxsize=None)(self._count_uncached)
+        self._reach = lru_cache(maxsize=None)(self._reach_uncached)
+        self._joints = lru_cache(maxsize=None)(self._joints_uncached)
+        self._frontiers: dict = {}
+
+    @classmethod
+    def of(cls, module_set) -> "Completions":
+        return _completions(module_set)
+
+    def successors(self, last: int | None, length: int) -> np.ndarray:
+        """Indices that may follow `last` at position `length` (the action mask, from `Arrangement.valid_next`)."""
+        return self._next[(None if last is None else int(last), int(length))]
+
+    def _done(self, last) -> bool:
+        return last is not None and bool(self.ms.is_end_effector[last])
+
+    def count(self, last: int | None, length: int) -> int:
+        return self._count(None if last is None else int(last), int(length))
+
+    def _count_uncached(self, last, length):
+        if self._done(last):
+            return 1
+        return sum(self._count(int(j), length + 1) for j in self.successors(last, length))
+
+    def max_reach(self, last: int | None, length: int) -> float:
+        return self._reach(None if last is None else int(last), int(length))
+
+    def _reach_uncached(self, last, length):
+        if self._done(last):
+            return 0.0
+        return max((self.offsets[j] + self._reach(int(j), length + 1) for j in self.successors(last, length)),
+                   default=-math.inf)
+
+    def max_joints(self, last: int | None = None, length: int = 0) -> float:
+        return self._joints(None if last is None else int(last), int(length))
+
+    def _joints_uncached(self, last, length):
+        if self._done(last):
+            return 0
+        return max((int(self.ms.is_actuator[j]) + self._joints(int(j), length + 1)
+                    for j in self.successors(last, length)), default=-math.inf)
+
+    def frontier(self, last: int | None, length: int, w_joints: float, w_mass: float):
+        """The completions of the node as the Pareto front of (offset they append, cost they add): two ascending
+        tuples, so the cheapest completion appending at least r of offset is the first entry with offset >= r.
+        Empty when no completion exists. Needs non-negative weights (costs only grow along a path)."""
+        table = self._frontiers.setdefault((float(w_joints), float(w_mass)), {})
+        return self._frontier(table, None if last is None else int(last), int(length), w_joints, w_mass)
+
+    def _frontier(self, table, last, length, wj, wm):
+        key = (last, length)
+        if key in table:
+            return table[key]
+        if self._done(last):
+            table[key] = ((0.0,), (0.0,))
+            return table[key]
+        ms, pairs = self.ms, []
+        for j in self.successors(last, length):
+            j = int(j)
+            step = wj * float(ms.is_actuator[j]) + wm * ms.modules[j].mass
+            offs, costs = self._frontier(table, j, length + 1, wj, wm)
+            pairs.extend((o + self.offsets[j], c + step) for o, c in zip(offs, costs))
+        pairs.sort(key=lambda p: (p[1], -p[0]))
+        offs, costs = [], []
+        for o, c in pairs:
+            if not offs or o > offs[-1]:
+                offs.append(o)
+                costs.append(c)
+        table[key] = (tuple(offs), tuple(costs))
+        return table[key]
+
+    def least_cost(self, last: int | None, length: int, w_joints: float, w_mass: float, reach_needed: float):
+        """A lower bound on the cost a completion must add to append at least `reach_needed` of offset (inf: none
+        can)."""
+        offs, costs = self.frontier(last, length, w_joints, w_mass)
+        k = bisect.bisect_left(offs, reach_needed - SLACK)
+        return costs[k] if k < len(offs) else math.inf
+
+
+@lru_cache(maxsize=32)
+def _completions(module_set) -> Completions:
+    return Completions(module_set)
+
+
+def remaining_reach(arrangement: Arrangement) -> float:
+    """Largest sum of module offsets the completions of `arrangement` can append (0 when complete): by the triangle
+    inequality it bounds the reach they add."""
+    if not arrangement.indices:
+        return math.inf
+    return Completions.of(arrangement.module_set).max_reach(arrangement.indices[-1], len(arrangement))
+
+
+def max_joints_of(module_set) -> int:
+    """Most actuators a complete arrangement of the catalogue can hold within n_max (at least 1)."""
+    return max(1, int(Completions.of(module_set).max_joints()))
+
+
+class Pruner:
+    """The necessary checks of one task, catalogue and evaluator stack.
+
+    - length: every target must lie within the chain's reach bound (`Chain.reach`) plus the position tolerance; for
+      a partial arrangement the bound adds the most offset any completion can append, so a failing node removes its
+      whole subtree.
+    - base: body 0 (the base and the first actuator's housing) does not move with the joints; if any of its shapes
+      touches an obstacle, every configuration collides. Known once the first actuator is placed.
+    - torque (only with the `torque` evaluator in the stack): a lower bound on the static torque of the first joint,
+      valid for every configuration that puts the tip within eps_p of a target (`torque_bound`). Complete
+      arrangements only: appending modules can lower the bound, so a partial one's says nothing of its completions.
+
+    `reason(arrangement)` names the first check an arrangement fails, or None; `expand(arrangement)` makes the same
+    decisions for the children of a node that passed, walking the node's chain once.
+    """
+
+    def __init__(self, task, module_set, evaluator_names=(), torque_margin: float = 1.0):
+        self.task = task
+        self.ms = ms = module_set
+        self.dp = Completions.of(ms)
+        self.offsets = self.dp.offsets
+        self.mats = [m.transform.matrix for m in ms.modules]
+        # the chain is built on the base; the task's base pose puts it in the world
+        self.base = np.eye(4) if task.base is None else np.asarray(task.base, dtype=float)
+        self.targets = task.target_array[:, :3]
+        self.far = float(np.max(np.linalg.norm(self.targets - self.base[:3, 3], axis=1)))
+        self.use_torque = "torque" in tuple(evaluator_names)
+        self.torque_margin = float(torque_margin)
+        self.obstacles = []
+        for o in task.obstacles:
+            tf = coal.Transform3s()
+            tf.setRotation(np.array(o.placement[:3, :3]))
+            tf.setTranslation(np.array(o.placement[:3, 3]))
+            self.obstacles.append((o.coal(), tf))
+        self.shapes = [[(coal_shape(s), s.origin.matrix) for s in m.shapes] for m in ms.modules]
+
+    def completions(self, arrangement: Arrangement) -> int:
+        """How many complete arrangements start with `arrangement` (itself included when complete)."""
+        idx = arrangement.indices
+        return self.dp.count(idx[-1] if idx else None, len(idx))
+
+    def least_extra_cost(self, last, length, reach_needed: float) -> float:
+        return self.dp.least_cost(last, length, self.task.w_joints, self.task.w_mass, reach_needed)
+
+    # -- the checks, from the core's definitions -------------------------------------------------------------------
+    def reach_bound(self, arrangement: Arrangement) -> float:
+        """An upper bound on the reach of every completion. Appending a module adds at most its own offset to the
+        open segment (triangle inequality; rotations keep lengths), and a new segment is at most the sum of its
+        modules' offsets, so reach(completion) <= reach(prefix) + the largest appended offset sum."""
+        if not arrangement.indices:
+            return math.inf
+        return Chain.of(arrangement).reach + remaining_reach(arrangement)
+
+    def length_ok(self, arrangement: Arrangement) -> bool:
+        # |p_tip| <= reach in every configuration, and a reached target has |p - p_tip| <= eps_p
+        return self.reach_bound(arrangement) + self.task.eps_p + SLACK >= self.far
+
+    def _shape_collides(self, shape, pose) -> bool:
+        """Whether `shape` at `pose` (4x4, in the base frame) touches an obstacle."""
+        pose = self.base @ pose
+        tf = coal.Transform3s()
+        tf.setRotation(np.array(pose[:3, :3]))
+        tf.setTranslation(np.array(pose[:3, 3]))
+        return any(coal.collide(shape, tf, box, btf, coal.CollisionRequest(), coal.CollisionResult())
+                   for box, btf in self.obstacles)
+
+    def body0_collides(self, arrangement: Arrangement) -> bool:
+        """Whether a shape on body 0 (every module up to and including the first actuator) touches an obstacle."""
+        if not self.obstacles:
+            return False
+        return any(ps.body == 0 and self._shape_collides(coal_shape(ps.shape), ps.pose)
+                   for ps in Chain.of(arrangement).shapes)
+
+    def torque_bound(self, arrangement: Arrangement) -> np.ndarray:
+        """For each target, a lower bound (Nm) on |tau_1|, the static torque of the first joint, over every
+        configuration whose tip is within eps_p of the target (zeros when there is no joint or its axis is vertical).
+
+        Joint 1's axis a and origin o are fixed in the world (the base pose times `Chain.fixed[0]`). The gravity
+        torque about it is
+        tau_1 = -g * sum_k m_k w.(c_k - o) with w = z x a (|w| = sine of the axis' tilt), over the masses distal to
+        joint 1 (every module after the first actuator, and the payload at the tip). Each term is bounded below
+        independently of the others:
+          w.(c_k - o) >= w.(p - o) - |w| (eps_p + R_k),  R_k >= |c_k - tip|  (offsets from c_k along the chain),
+          w.(c_k - o) >= -|w| D_k,                       D_k >= |c_k - o|    (offsets from o along the chain),
+        where p is the target (|tip - p| <= eps_p when reached). Flipping w when w.(p - o) < 0 gives the same bound
+        on -tau_1, so |tau_1| >= g * sum_k m_k * max(|w.(p - o)| - |w| (eps_p + R_k), -|w| D_k).
+
+        Only joint 1 gets a bound: every later axis moves with the joints before it, and those can turn the arm so
+        that its torque is zero. Nor is a bound "at full horizontal extension" used: that is the worst case, a
+        sufficient condition, not a necessary one.
+        """
+        ms, idx = self.ms, arrangement.indices
+        out = np.zeros(len(self.targets))
+        first = next((k for k, i in enumerate(idx) if ms.is_actuator[i]), None)
+        if first is None:
+            return out
+        F0 = self.base @ Chain.of(Arrangement(ms, idx[:first + 1])).fixed[0]
+        axis, origin = F0[:3, 2], F0[:3, 3]
+        w = np.cross([0.0, 0.0, 1.0], axis)
+        wn = float(np.linalg.norm(w))
+        if wn < 1e-12:
+            return out
+        distal = idx[first + 1:]
+        offs = np.array([self.offsets[i] for i in distal])
+        after = np.concatenate([np.cumsum(offs[::-1])[::-1][1:], [0.0]]) if len(offs) else offs
+        before = np.concatenate([[0.0], np.cumsum(offs)[:-1]]) if len(offs) else offs
+        masses, R, D = [], [], []
+        for k, i in enumerate(distal):
+            m = ms.modules[i]
+            if m.mass <= 0:
+                continue
+            com = np.asarray(m.com, dtype=float)
+            masses.append(m.mass)
+            R.append(float(np.linalg.norm(self.mats[i][:3, 3] - com)) + after[k])
+            D.append(before[k] + float(np.linalg.norm(com)))
+        if self.task.payload > 0:
+            masses.append(self.task.payload)
+            R.append(0.0)
+            D.append(float(offs.sum()) if len(offs) else 0.0)
+        if not masses:
+            return out
+        masses, R, D = np.array(masses), np.array(R), np.array(D)
+        lever = np.abs((self.targets - origin) @ w)
+        terms = np.maximum(lever[:, None] - wn * (self.task.eps_p + SLACK + R[None, :]), -wn * D[None, :])
+        return GRAVITY * (terms * masses[None, :]).sum(axis=1)
+
+    def torque_ok(self, arrangement: Arrangement) -> bool:
+        if not self.use_torque:
+            return True
+        first = next((i for i in arrangement.indices if self.ms.is_actuator[i]), None)
+        if first is None:
+            return True
+        # relative slack: rounding in the bound must never decide against a robot exactly at its limit
+        return within_torque_limits(self.torque_bound(arrangement), self.ms.modules[first].joint.peak_torque,
+                                    self.torque_margin * (1 + 1e-9))
+
+    def reason(self, arrangement: Arrangement) -> str | None:
+        """The first check `arrangement` fails (length, base, torque), or None."""
+        if not self.length_ok(arrangement):
+            return "length"
+        if self.body0_collides(arrangement):
+            return "base"
+        if arrangement.complete and not self.torque_ok(arrangement):
+            return "torque"
+        return None
+
+    # -- the searches' incremental form ----------------------------------------------------------------------------
+    def expand(self, node: Arrangement):
+        """For each child of a node that passed the checks: (child, its cost, a lower bound on the cost of its
+        cheapest completion that passes the length check, the check it fails or None). Builds the node's chain once;
+        each child's reach is then the node's closed segments plus its open segment extended by the child."""
+        ms, task = self.ms, self.task
+        idx = node.indices
+        if idx:
+            chain = Chain.of(node)
+            closed = float(sum(np.linalg.norm(F[:3, 3]) for F in chain.fixed[:-1]))
+            T_open, on_body0 = chain.fixed[-1], chain.n_joints == 0
+        else:
+            closed, T_open, on_body0 = 0.0, np.eye(4), True
+        length = len(idx)
+        for j in self.dp.successors(idx[-1] if idx else None, length):
+            j = int(j)
+            child = node.append(j)
+            cost = task.cost(child)
+            # the same sum, in the same order, as Chain.of(child).reach
+            reach = closed + float(np.linalg.norm((T_open @ self.mats[j])[:3, 3]))
+            extra = self.least_extra_cost(j, length + 1, self.far - task.eps_p - reach)
+            if not math.isfinite(extra):
+                yield child, cost, math.inf, "length"
+                continue
+            # while no joint precedes it, the open segment's pose is module j's input frame in the world
+            if on_body0 and self.obstacles and any(self._shape_collides(shape, T_open @ origin)
+                                                   for shape, origin in self.shapes[j]):
+                yield child, cost, math.inf, "base"
+                continue
+            if ms.is_end_effector[j] and self.use_torque and not self.torque_ok(child):
+                yield child, cost, math.inf, "torque"
+                continue
+            yield child, cost, cost + extra, None
+
+    def root_bound(self) -> float:
+        """The least bound over the root's children: no arrangement cheaper than it passes the length check."""
+        return min((b for _, _, b, _ in self.expand(Arrangement(self.ms))), default=math.inf)
