@@ -5,8 +5,11 @@ The chain is not baked in: the fixed transforms F[0..J] and the joint bounds are
 joints is padded with identity transforms and joints bounded to [0, 0].
 
 Layout of one problem's parameter column `P` (see `problem_params`):
-    F (12 (J+1): rotation column-major, then translation) | target p, n (6) | lower (J) | upper (J) | w_axis (1)
-    | body radius (J+1) | body active (J+1) | boxes (6 B: centre, half-size)
+    F (12 (J+1): rotation column-major, then translation) | target (16: p, n, R column-major, w_rot) | lower (J)
+    | upper (J) | w_axis (1) | body radius (J+1) | body active (J+1) | obstacles (17 B, see `obstacle_params`)
+
+The pose residual is [p_EE - p; w_axis (n_EE - n); w_rot vec(R_EE - R)]: a position + axis target has w_rot = 0, a
+full-pose target w_axis = 0 (|R_EE - R|_F = 2 sqrt(2) sin(theta / 2), theta the geodesic angle to the target).
 """
 from __future__ import annotations
 
@@ -24,11 +27,40 @@ import numpy as np
 
 POINTS_PER_BODY = 2   # collision points along each body's segment (IK-time approximation; coal decides after)
 LAMBDA0 = 1e-2        # initial Levenberg-Marquardt damping
-FAR = 1e3             # centre of padding boxes
+FAR = 1e3             # centre of padding obstacles
+TARGET = 16           # p, n, R (column-major), w_rot
+OBSTACLE = 17         # centre, R (column-major), half-extents, rounding, cylinder flag
 
 
 def n_params(j_max: int, n_boxes: int) -> int:
-    return 12 * (j_max + 1) + 6 + 2 * j_max + 1 + 2 * (j_max + 1) + 6 * n_boxes
+    return 12 * (j_max + 1) + TARGET + 2 * j_max + 1 + 2 * (j_max + 1) + OBSTACLE * n_boxes
+
+
+def obstacle_params(o) -> np.ndarray:
+    """One obstacle as a rounded box in its own frame: a box is (half-sizes, 0), a sphere (0, radius); a cylinder
+    measures its radial distance in the first coordinate (flag 1), with half-extents (radius, FAR, length / 2)."""
+    col = np.zeros(OBSTACLE)
+    col[:3] = o.center
+    col[3:12] = np.asarray(o.rotation, dtype=float).reshape(-1, order="F")
+    if o.kind == "sphere":
+        col[15] = o.radius
+    elif o.kind == "cylinder":
+        col[12:15] = (o.radius, FAR, o.length / 2)
+        col[16] = 1.0
+    else:
+        col[12:15] = np.asarray(o.size, dtype=float) / 2
+    return col
+
+
+def target_rows(targets, w_rot: float) -> np.ndarray:
+    """N_T x 16 target block of `Target` values (orientation and w_rot zero for position + axis targets)."""
+    rows = np.zeros((len(targets), TARGET))
+    for i, t in enumerate(targets):
+        rows[i, :6] = t.vector
+        if t.orientation is not None:
+            rows[i, 6:15] = t.orientation.reshape(-1, order="F")
+            rows[i, 15] = w_rot
+    return rows
 
 
 def _unpack(P, j_max: int, n_boxes: int):
@@ -39,13 +71,13 @@ def _unpack(P, j_max: int, n_boxes: int):
         t = P[o + 9:o + 12]
         F.append((R, t))
         o += 12
-    target = P[o:o + 6]; o += 6
+    target = P[o:o + TARGET]; o += TARGET
     lb = P[o:o + j_max]; o += j_max
     ub = P[o:o + j_max]; o += j_max
     w_axis = P[o]; o += 1
     radius = P[o:o + j_max + 1]; o += j_max + 1
     active = P[o:o + j_max + 1]; o += j_max + 1
-    boxes = [(P[o + 6 * b:o + 6 * b + 3], P[o + 6 * b + 3:o + 6 * b + 6]) for b in range(n_boxes)]
+    boxes = [P[o + OBSTACLE * b:o + OBSTACLE * (b + 1)] for b in range(n_boxes)]
     return F, target, lb, ub, w_axis, radius, active, boxes
 
 
@@ -67,11 +99,13 @@ def _forward(q, F, j_max):
 def _pose_residual(q, F, target, w_axis, j_max):
     frames, (R, t) = _forward(q, F, j_max)
     n = R[:, 2]
-    return ca.vertcat(t - target[:3], w_axis * (n - target[3:])), frames, (R, t)
+    R_target = ca.reshape(target[6:15], 3, 3)
+    return ca.vertcat(t - target[:3], w_axis * (n - target[3:6]), target[15] * ca.vec(R - R_target)), frames, (R, t)
 
 
 def _collision_residual(frames, tip, F, radius, active, boxes, j_max):
-    """Per collision point: total interpenetration with the boxes; per far-apart point pair: their overlap."""
+    """Per collision point: total interpenetration with the obstacles (the signed distance of a rounded box in the
+    obstacle's frame; radial for cylinders); per far-apart point pair: their overlap."""
     points = []  # (body, position, radius)
     for b in range(j_max + 1):
         R, t = frames[b]
@@ -82,11 +116,16 @@ def _collision_residual(frames, tip, F, radius, active, boxes, j_max):
     res = []
     for b, c, r in points:
         pen = 0
-        for centre, half in boxes:
-            d = ca.fabs(c - centre) - half
+        for ob in boxes:
+            local = ca.reshape(ob[3:12], 3, 3).T @ (c - ob[:3])
+            cyl = ob[16]
+            radial = ca.sqrt(local[0] ** 2 + local[1] ** 2 + 1e-12)
+            a = ca.vertcat(cyl * radial + (1 - cyl) * ca.fabs(local[0]), (1 - cyl) * ca.fabs(local[1]),
+                           ca.fabs(local[2]))
+            d = a - ob[12:15]
             outside = ca.norm_2(ca.fmax(d, 0) + 1e-12)
             inside = ca.fmin(ca.mmax(d), 0)
-            pen = pen + ca.fmax(0, r - (outside + inside))
+            pen = pen + ca.fmax(0, r - (outside + inside - ob[15]))
         res.append(pen)
     for i, (ba, ca_, ra) in enumerate(points):
         for bb, cb, rb in points[i + 1:]:
@@ -112,7 +151,9 @@ def lm_step(j_max: int, n_boxes: int, collisions: bool) -> ca.Function:
         return e
 
     e = residual(q)
-    Jac = ca.jacobian(e, q)
+    # padding joints (bounds [0, 0]) turn about the tip's z axis: without the mask a rotation residual would hand
+    # them part of every step, which the bounds then undo
+    Jac = ca.jacobian(e, q) @ ca.diag(ub - lb > 0)
     H = Jac.T @ Jac
     g = Jac.T @ e
     A = H + lam * (ca.diag(ca.diag(H)) + 1e-6 * ca.SX.eye(j_max))
@@ -149,28 +190,34 @@ def pack_fixed(fixed, j_max: int) -> np.ndarray:
 
 def problem_params(fixed, lower, upper, targets, j_max: int, boxes=(), n_boxes: int = 0, w_axis: float = 0.1,
                    radius=None) -> np.ndarray:
-    """Parameter columns, one per target (n_params x N_T)."""
+    """Parameter columns, one per target (n_params x N_T). `targets`: rows of [p, n] (position + axis) or of the
+    16-wide block of `target_rows`; `boxes`: obstacles of any kind (`modsyn.obstacles`)."""
     n = len(fixed) - 1
     targets = np.atleast_2d(np.asarray(targets, dtype=float))
+    if targets.shape[1] == 6:
+        targets = np.hstack([targets, np.zeros((len(targets), TARGET - 6))])
     col = np.zeros(n_params(j_max, n_boxes))
     o = 12 * (j_max + 1)
     col[:o] = pack_fixed(fixed, j_max)
-    o += 6
+    o += TARGET
     col[o:o + n] = lower; o += j_max
     col[o:o + n] = upper; o += j_max
+    w_col = o
     col[o] = w_axis; o += 1
     r = np.zeros(j_max + 1)
     if radius is not None:
         r[:n + 1] = radius
     col[o:o + j_max + 1] = r; o += j_max + 1
     col[o:o + n + 1] = 1.0; o += j_max + 1
-    bx = np.tile([FAR, FAR, FAR, 1e-3, 1e-3, 1e-3], n_boxes)
+    pad = np.zeros(OBSTACLE)
+    pad[:3], pad[3:12], pad[12:15] = FAR, np.eye(3).reshape(-1), 1e-3
+    bx = np.tile(pad, n_boxes)
     for b, box in enumerate(list(boxes)[:n_boxes]):
-        bx[6 * b:6 * b + 3] = box.center
-        bx[6 * b + 3:6 * b + 6] = np.asarray(box.size) / 2
-    col[o:o + 6 * n_boxes] = bx
+        bx[OBSTACLE * b:OBSTACLE * (b + 1)] = obstacle_params(box)
+    col[o:o + OBSTACLE * n_boxes] = bx
     P = np.repeat(col[:, None], len(targets), axis=1)
-    P[12 * (j_max + 1):12 * (j_max + 1) + 6] = targets.T
+    P[12 * (j_max + 1):12 * (j_max + 1) + TARGET] = targets.T
+    P[w_col, targets[:, 15] != 0] = 0.0  # a full-pose target's rotation residual holds its axis too
     return P
 
 

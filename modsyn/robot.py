@@ -1,4 +1,5 @@
-"""Robot: an arrangement built for evaluation, as a pinocchio Model, a coal GeometryModel and a URDF.
+"""Robot: an arrangement built for evaluation, as a pinocchio Model, a coal GeometryModel and a URDF, standing at a
+base pose in the world (the task's `base`; the origin by default).
 
 The Model and GeometryModel are descriptions; scratch `Data` lives with whoever computes (see `CollisionChecker`).
 """
@@ -44,14 +45,32 @@ class Robot:
 
     TIP = "tip"
 
-    def __init__(self, arrangement: Arrangement):
+    def __init__(self, arrangement: Arrangement, base=None):
         if not arrangement.complete:
             raise ValueError(f"a robot needs a complete arrangement (ending with an end-effector): {arrangement}")
         self.arrangement = arrangement
-        self.chain = Chain.of(arrangement)
+        self.base = None if base is None else np.array(base, dtype=float)
+        self.chain = Chain.of(arrangement, self.base)
 
     def __repr__(self):
-        return f"Robot({self.arrangement})"
+        return f"Robot({self.arrangement})" if self.base is None else f"Robot({self.arrangement}, base at " \
+            f"{self.base[:3, 3].tolist()})"
+
+    def at(self, base) -> "Robot":
+        """This robot standing at `base` (4x4 or None): itself when it already stands there, else a copy, kept."""
+        same = (base is None and self.base is None) or (base is not None and self.base is not None
+                                                        and np.array_equal(base, self.base))
+        if same:
+            return self
+        placed = self.__dict__.setdefault("_placed", {})
+        key = None if base is None else np.asarray(base, dtype=float).tobytes()
+        if key not in placed:
+            placed[key] = Robot(self.arrangement, base)
+        return placed[key]
+
+    def for_task(self, task) -> "Robot":
+        """This robot at `task`'s base pose: what every evaluator checks."""
+        return self.at(getattr(task, "base", None))
 
     @property
     def n_joints(self) -> int:
@@ -135,7 +154,11 @@ class Robot:
         return CollisionChecker(self, tuple(obstacles))
 
     def collision_checker_for(self, task) -> "CollisionChecker":
-        """The checker of this robot in `task`'s obstacles, kept for the evaluators that follow each other."""
+        """The checker of this robot, at `task`'s base, in `task`'s obstacles, kept for the evaluators that follow
+        each other."""
+        placed = self.for_task(task)
+        if placed is not self:
+            return placed.collision_checker_for(task)
         cached = self.__dict__.get("_checker")
         if cached is None or cached[0] is not task:
             cached = (task, self.collision_checker(task.obstacles))
@@ -163,6 +186,9 @@ class Robot:
 
         out = [f'<?xml version="1.0"?>', f'<robot name="{escape(name)}">',
                f'  <!-- modsyn arrangement ({arr.module_set.name}): {escape(str(arr))} -->', '  <link name="base_link"/>']
+        if self.base is not None:  # the task's base pose: the whole arm hangs from it
+            out += ['  <link name="world"/>', f'  <joint name="base_placement" type="fixed"><parent link="world"/>'
+                    f'<child link="base_link"/>{origin(self.base)}</joint>']
         link_names = [f"m{k}_{n}" for k, n in enumerate(arr.names)]
         parent, parent_T, joint_no = "base_link", np.eye(4), 0
         for k, m in enumerate(arr.modules):
@@ -212,9 +238,7 @@ class CollisionChecker:
         gm = robot.geometry_model.copy()
         n_robot = len(gm.geometryObjects)
         for i, b in enumerate(obstacles):
-            T = np.eye(4)
-            T[:3, 3] = b.center
-            gm.addGeometryObject(pin.GeometryObject(f"obstacle_{i}", 0, _se3(T), coal.Box(*b.size)))
+            gm.addGeometryObject(pin.GeometryObject(f"obstacle_{i}_{b.kind}", 0, _se3(b.placement), b.coal()))
         for i in range(len(obstacles)):
             for r in range(n_robot):
                 gm.addCollisionPair(pin.CollisionPair(r, n_robot + i))

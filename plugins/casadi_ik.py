@@ -1,7 +1,9 @@
 """`casadi-ik`: the reach function of eq. (3)-(4) with joint limits, self-collision and obstacle collision.
 
-All targets x restarts of a robot are solved as one batched CasADi call:
-1. Levenberg-Marquardt on the pose residual [p_EE - p; w_n (n_EE - n)] from random joint angles, joint limits as
+All targets x restarts of a robot are solved in batched CasADi calls (of at most CHUNK_COLUMNS restarts each, the
+clock checked between them when a deadline is given):
+1. Levenberg-Marquardt on the pose residual [p_EE - p; w_n (n_EE - n)] (for a full-pose target, [p_EE - p;
+   w_r vec(R_EE - R)]: `modsyn.casadi_chain`) from random joint angles, joint limits as
    bounds (projected steps); every few iterations, per target, the pose-reached restarts are checked exactly
    (pinocchio FK + coal) in order of error and the first one free of collision wins; solved targets stop iterating;
 2. targets whose pose solutions all collide get a second batched LM whose residual adds interpenetration depths of
@@ -10,7 +12,9 @@ All targets x restarts of a robot are solved as one batched CasADi call:
 """
 from __future__ import annotations
 
+import time
 import zlib
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -18,29 +22,36 @@ import pinocchio as pin
 from modsyn import casadi_chain as cc
 from modsyn.evaluation import Evaluation, TargetResult
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable, Option, at_least, between
 
 BOX_BUCKETS = (0, 4, 8, 16, 32)  # compiled variants of the collision-aware step, by obstacle count
+CHUNK_COLUMNS = 4096  # restarts solved per batched call at most: bounds memory and the time between clock checks
 
 
 def _j_max(n: int) -> int:
     return max(7, n)
 
 
-class CasadiIK:
+class CasadiIK(Configurable):
     name = "casadi-ik"
     description = "batched multi-start Levenberg-Marquardt IK in CasADi; exact collision check with pinocchio + coal"
     options = {
-        "iterations": (30, "LM iterations of the pose stage, at most"),
-        "check_every": (8, "pose-stage iterations between checks (reached targets stop iterating)"),
-        "collision_iterations": (20, "LM iterations of the collision-aware stage"),
-        "restarts": (None, "random restarts per target (default: the task's `restarts`, 16)"),
-        "seed": (0, "seed of the restarts (combined with the module names, so results do not depend on order)"),
-        "collision_restarts": (8, "restarts per target refined by the collision-aware stage (the closest ones)"),
-        "body_radius": (0.04, "radius of the IK-time collision points along each body (m)"),
+        "iterations": Option(30, int, "LM iterations of the pose stage, at most", between(1, 10_000)),
+        "check_every": Option(8, int, "pose-stage iterations between checks (reached targets stop iterating)",
+                              between(1, 10_000)),
+        "collision_iterations": Option(20, int, "LM iterations of the collision-aware stage", between(0, 10_000)),
+        "restarts": Option(None, int, "random restarts per target (default: the task's `restarts`, 16)",
+                           between(1, 1024)),
+        "seed": Option(0, int, "seed of the restarts (combined with the module names, so results do not depend on "
+                               "order)", at_least(0)),
+        "collision_restarts": Option(8, int, "restarts per target refined by the collision-aware stage (the closest "
+                                             "ones)", between(1, 1024)),
+        "body_radius": Option(0.04, float, "radius of the IK-time collision points along each body (m)",
+                              between(0.0, 0.5)),
     }
 
-    def __init__(self, registry=None, iterations=30, check_every=8, collision_iterations=20, collision_restarts=8,
-                 restarts=None, seed=0, body_radius=0.04):
+    def __init__(self, registry=None, *, iterations, check_every, collision_iterations, collision_restarts, restarts,
+                 seed, body_radius):
         self.collision_restarts = int(collision_restarts)
         self.iterations = int(iterations)
         self.check_every = max(1, int(check_every))
@@ -60,41 +71,70 @@ class CasadiIK:
             if nb >= n_boxes:
                 break
 
-    def evaluate(self, robot, task, previous=None) -> Evaluation:
-        return self.evaluate_many([(robot, task)])[0]
+    def evaluate(self, robot, task, previous=None, deadline=None) -> Evaluation:
+        return self.evaluate_many([(robot, task)], deadline)[0]
 
-    def evaluate_many(self, pairs) -> list[Evaluation]:
-        """Evaluate several (robot, task) pairs in the same batched calls (the DQN's training episodes)."""
+    def evaluate_many(self, pairs, deadline=None) -> list[Evaluation]:
+        """Evaluate several (robot, task) pairs in the same batched calls (the DQN's training episodes).
+
+        The targets are solved in chunks of at most CHUNK_COLUMNS restarts, so that memory and the time between two
+        looks at the clock stay bounded whatever the number of targets. Past `deadline` (a time.perf_counter()
+        value) the targets not yet solved are not reached (failure "time") and the evaluations are incomplete."""
         self.count += len(pairs)
+        pairs = [(robot.for_task(task), task) for robot, task in pairs]  # at the task's base pose
         jm = _j_max(max(robot.n_joints for robot, _ in pairs))
-        items, P_cols, X_cols = [], [], []  # an item is one (pair, target); it owns R consecutive columns
+        items, Qs, Ps = [], [], []  # an item is one (pair k, target i, restarts R): columns i*R..(i+1)*R of Qs[k]
         for k, (robot, task) in enumerate(pairs):
             chain, n = robot.chain, robot.n_joints
-            R = self.restarts or task.restarts
-            targets = task.target_array
-            P = cc.problem_params(chain.fixed, chain.lower, chain.upper, targets, jm, w_axis=self._w_axis(task))
+            R = task.restarts if self.restarts is None else self.restarts
+            targets = cc.target_rows(task.targets, self._w_rot(task))
+            Ps.append(cc.problem_params(chain.fixed, chain.lower, chain.upper, targets, jm, w_axis=self._w_axis(task)))
             # seeded by module names, so a robot gets the same restarts whichever catalogue it comes from
             rng = np.random.default_rng([self.seed, zlib.crc32(str(robot.arrangement).encode())])
             Q = np.zeros((jm, len(targets) * R))
             Q[:n] = rng.uniform(chain.lower[:, None], chain.upper[:, None], (n, len(targets) * R))
-            for i in range(len(targets)):
-                start = sum(c.shape[1] for c in X_cols) + i * R
-                items.append((k, i, np.arange(start, start + R)))
-            P_cols.append(np.repeat(P, R, axis=1))
-            X_cols.append(Q)
-        X = np.vstack([np.hstack(X_cols), np.full((1, sum(c.shape[1] for c in X_cols)), cc.LAMBDA0),
-                       np.hstack(P_cols)])
+            Qs.append(Q)
+            items.extend((k, i, R) for i in range(len(targets)))
         checkers = [robot.collision_checker_for(task) for robot, task in pairs]
         results: dict = {}
+        complete = True
+        for chunk in _chunks(items, CHUNK_COLUMNS):
+            if _past(deadline):
+                complete = False
+                break
+            complete = self._solve(chunk, pairs, checkers, Qs, Ps, jm, results, deadline) and complete
+        for k, i, R in items:
+            if (k, i) not in results:
+                robot, task = pairs[k]
+                q = Qs[k][:robot.n_joints, i * R]
+                ep, ea, er = task.targets[i].errors(robot.fk(q))
+                results[(k, i)] = TargetResult(False, q, ep, ea, 0.0, failure="time", orientation_error=er)
+        return [Evaluation(robot.arrangement, [results[(k, i)] for i in range(len(task.targets))],
+                           task.cost(robot.arrangement), (self.name,), complete=complete)
+                for k, (robot, task) in enumerate(pairs)]
+
+    def _solve(self, batch, pairs, checkers, Qs, Ps, jm, results, deadline) -> bool:
+        """Both stages for one chunk of items; False when the deadline cut them short."""
+        Xq, Xp, items, width = [], [], [], 0
+        for k, i, R in batch:
+            Xq.append(Qs[k][:, i * R:(i + 1) * R])
+            Xp.append(np.repeat(Ps[k][:, i:i + 1], R, axis=1))
+            items.append((k, i, np.arange(width, width + R)))
+            width += R
+        X = np.vstack([np.hstack(Xq), np.full((1, width), cc.LAMBDA0), np.hstack(Xp)])
 
         def pick(item, Xs):
             k, i, _ = item
             robot, task = pairs[k]
-            return self._pick(robot, checkers[k], task, task.target_array[i], Xs[:robot.n_joints].T)
+            return self._pick(robot, checkers[k], task, task.targets[i], Xs[:robot.n_joints].T)
 
         # stage 1: pose only; items drop out once a restart reaches their target without collision
         open_items, done = list(items), 0
         while open_items and done < self.iterations:
+            if done and _past(deadline):
+                for it in open_items:
+                    results[it[:2]] = replace(results[it[:2]], failure="time")
+                return False
             chunk = min(self.check_every, self.iterations - done)
             cols = np.concatenate([it[2] for it in open_items])
             X[:, cols] = self._run(jm, 0, False, chunk, X[:, cols])
@@ -105,19 +145,24 @@ class CasadiIK:
 
         # stage 2: collision-aware refinement of the closest pose solutions of targets whose solutions all collide
         retry = [it for it in open_items if results[it[:2]].failure == "collision" and pairs[it[0]][0].n_joints > 0]
+        if retry and _past(deadline):
+            for it in retry:
+                results[it[:2]] = replace(results[it[:2]], failure="time")
+            return False
         if retry:
             starts, P2_cols, near = [], [], []
             for k, i, cols in retry:
                 robot, task = pairs[k]
                 K = min(self.collision_restarts, len(cols))
-                best = cols[self._closest(robot, task, task.target_array[i], X[:robot.n_joints, cols], K)]
+                best = cols[self._closest(robot, task, task.targets[i], X[:robot.n_joints, cols], K)]
                 starts.append(best)
                 near.append(self._nearby_boxes(robot, task.obstacles, X[:robot.n_joints, best].T))
             nb = next(b for b in BOX_BUCKETS if b >= max(len(b_) for b_ in near))
             for (k, i, cols), best, boxes in zip(retry, starts, near):
                 robot, task = pairs[k]
                 chain = robot.chain
-                P2 = cc.problem_params(chain.fixed, chain.lower, chain.upper, task.target_array[i:i + 1], jm, boxes,
+                P2 = cc.problem_params(chain.fixed, chain.lower, chain.upper,
+                                       cc.target_rows(task.targets[i:i + 1], self._w_rot(task)), jm, boxes,
                                        nb, self._w_axis(task), np.full(robot.n_joints + 1, self.body_radius))
                 P2_cols.append(np.repeat(P2, len(best), axis=1))
             X2 = np.vstack([X[:jm, np.concatenate(starts)], np.full((1, sum(map(len, starts))), cc.LAMBDA0),
@@ -129,12 +174,15 @@ class CasadiIK:
                 offset += len(best)
                 if again.reached or again.penetration < results[it[:2]].penetration:
                     results[it[:2]] = again
-        return [Evaluation(robot.arrangement, [results[(k, i)] for i in range(len(task.targets))],
-                           task.cost(robot.arrangement), (self.name,)) for k, (robot, task) in enumerate(pairs)]
+        return True
 
     @staticmethod
     def _w_axis(task) -> float:
         return task.eps_p / np.sqrt(2 * task.eps_n)  # a tolerance-sized axis error weighs like eps_p
+
+    @staticmethod
+    def _w_rot(task) -> float:
+        return task.eps_p / (2 * np.sqrt(2) * np.sin(task.eps_r / 2))  # so does a tolerance-sized rotation error
 
     @staticmethod
     def _run(jm, nb, collisions, iterations, X) -> np.ndarray:
@@ -144,10 +192,7 @@ class CasadiIK:
     def _closest(robot, task, target, Q, k) -> np.ndarray:
         """Indices of the k restarts (columns of Q) with the smallest pose error."""
         data = robot.model.createData()
-        err = []
-        for q in Q.T:
-            T = robot.fk(q, data)
-            err.append(np.linalg.norm(T[:3, 3] - target[:3]) / task.eps_p + (1 - T[:3, 2] @ target[3:]) / task.eps_n)
+        err = [task.error_score(target.errors(robot.fk(q, data))) for q in Q.T]
         return np.argsort(err, kind="stable")[:k]
 
     @staticmethod
@@ -163,41 +208,54 @@ class CasadiIK:
             pts.extend(data.oMi[j].translation.copy() for j in range(robot.model.njoints))
             pts.append(data.oMf[robot.tip_frame].translation.copy())
         pts = np.array(pts)
-        centres = np.array([b.center for b in obstacles])
-        halves = np.array([b.size / 2 for b in obstacles])
-        gap = np.linalg.norm(np.maximum(np.abs(pts[:, None, :] - centres[None]) - halves[None], 0), axis=2)
+        lo, hi = (np.array(v) for v in zip(*(b.aabb() for b in obstacles)))
+        gap = np.linalg.norm(np.maximum(np.maximum(lo[None] - pts[:, None, :], pts[:, None, :] - hi[None]), 0), axis=2)
         nearest = gap.min(axis=0)
         order = np.argsort(nearest)
         return [obstacles[k] for k in order if nearest[k] < margin][:limit]
 
     @staticmethod
     def _pick(robot, checker, task, target, Qi) -> TargetResult:
-        """Exact check of one target's restarts, best pose error first."""
-        p, nvec = target[:3], target[3:]
+        """Exact check of one target's restarts, best pose error first (the errors and the reach rule are the
+        task's: `Target.errors`, `Task.within`)."""
         data = robot.model.createData()
-        scored = []
-        for q in Qi:
-            T = robot.fk(q, data)
-            scored.append((np.linalg.norm(T[:3, 3] - p), 1.0 - float(T[:3, 2] @ nvec), q))
-        scored.sort(key=lambda s: s[0] / task.eps_p + s[1] / task.eps_n)
+        scored = [(target.errors(robot.fk(q, data)), q) for q in Qi]
+        scored.sort(key=lambda s: task.error_score(s[0]))
         winner, alternatives, best_colliding = None, [], None
-        for ep, ea, q in scored:
-            if ep > task.eps_p or ea > task.eps_n:
+        for err, q in scored:
+            if not task.within(err):
                 break
             if winner is not None:
                 alternatives.append(q)  # checked only if a later evaluator rejects the winner
             elif checker.collides(q):
                 if best_colliding is None:
-                    best_colliding = (ep, ea, q)
+                    best_colliding = (err, q)
             else:
-                winner = (ep, ea, q)
+                winner = (err, q)
         if winner is not None:
-            return TargetResult(True, winner[2], winner[0], winner[1], 0.0, alternatives=alternatives)
-        if best_colliding is not None:
-            ep, ea, q = best_colliding
-            return TargetResult(False, q, ep, ea, checker.penetration(q), failure="collision")
-        ep, ea, q = scored[0]
-        return TargetResult(False, q, ep, ea, checker.penetration(q), failure="unreachable")
+            (ep, ea, er), q = winner
+            return TargetResult(True, q, ep, ea, 0.0, alternatives=alternatives, orientation_error=er)
+        (ep, ea, er), q = best_colliding if best_colliding is not None else scored[0]
+        return TargetResult(False, q, ep, ea, checker.penetration(q),
+                            failure="collision" if best_colliding is not None else "unreachable",
+                            orientation_error=er)
+
+
+def _past(deadline) -> bool:
+    return deadline is not None and time.perf_counter() >= deadline
+
+
+def _chunks(items, limit: int):
+    """Consecutive runs of items (k, i, R) of at most `limit` restarts in all (at least one item each)."""
+    chunk, width = [], 0
+    for it in items:
+        if chunk and width + it[2] > limit:
+            yield chunk
+            chunk, width = [], 0
+        chunk.append(it)
+        width += it[2]
+    if chunk:
+        yield chunk
 
 
 @hookimpl

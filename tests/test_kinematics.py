@@ -186,3 +186,89 @@ def test_gravity_points_down(hebi11, urdf_check):
         assert abs(tau[0]) == pytest.approx(9.81 * lever_mass, rel=1e-9)
     # hanging straight down (q = 0: link along -z) needs no torque
     np.testing.assert_allclose(robot.gravity_torques([0.0]), 0, atol=1e-12)
+
+
+# -- base pose -------------------------------------------------------------------------------------------------------
+def _pose(R=np.eye(3), p=(0, 0, 0)):
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+def _Ry(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def test_base_pose_moves_fk_urdf_and_gravity(hebi11, urdf_check, rng, casadi_fk):
+    """A base pose B puts the hand-derived arm at B T(q) in every model: numpy chain, pinocchio, CasADi and the
+    URDF (a fixed joint from `world`); turned on its side, the arm's vertical joint becomes horizontal and holds the
+    hand-derived gravity torque (as `test_gravity_points_down`)."""
+    text = "base-up > X5-9 > link-0.50 > X5-9 > tool"
+    B = _pose(_Ry(math.pi / 2) @ np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]]), (1.0, -0.5, 0.3))
+    robot = Robot(Arrangement.parse(hebi11, text), B)
+    check = urdf_check(robot)
+    urdf = robot.urdf()
+    assert '<link name="world"/>' in urdf and '<joint name="base_placement" type="fixed">' in urdf
+    for q in [np.zeros(2)] + [rng.uniform(-math.pi, math.pi, 2) for _ in range(10)]:
+        expected = B @ CASES[text](*q)
+        np.testing.assert_allclose(robot.fk(q), expected, atol=1e-12)
+        np.testing.assert_allclose(robot.chain.fk(q), expected, atol=1e-12)
+        np.testing.assert_allclose(casadi_pose(casadi_fk, robot, q)[0], expected, atol=1e-12)
+        np.testing.assert_allclose(check.tip_pose(q), expected, atol=1e-12)
+    assert robot.chain.reach == pytest.approx(Robot(robot.arrangement).chain.reach, abs=1e-12)
+    # one joint, axis turned from vertical to world x by Ry(pi/2): at q = pi/2 the link lies along world y
+    side = Robot(Arrangement.parse(hebi11, "base-up > X5-9 > link-0.50 > tool"), _pose(_Ry(math.pi / 2)))
+    lever_mass = 0.399 * 0.25 + 0.1 * 0.5
+    for tau in (side.gravity_torques([math.pi / 2]), urdf_check(side).gravity([math.pi / 2])):
+        assert abs(tau[0]) == pytest.approx(9.81 * lever_mass, rel=1e-9)
+    assert Robot(side.arrangement).gravity_torques([math.pi / 2]) == pytest.approx([0.0], abs=1e-12)
+
+
+def _urdf_collides_with_box(path, q, center, size) -> bool:
+    """From the URDF file alone: pinocchio places its collision shapes, coal tests each against the box."""
+    import coal
+    model = pin.buildModelFromUrdf(str(path))
+    geom = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION)
+    data, gdata = model.createData(), pin.GeometryData(geom)
+    pin.forwardKinematics(model, data, np.asarray(q, dtype=float))
+    pin.updateGeometryPlacements(model, data, geom, gdata)
+    box, tf = coal.Box(*size), coal.Transform3s()
+    tf.setTranslation(np.asarray(center, dtype=float))
+    hits = 0
+    for obj, M in zip(geom.geometryObjects, gdata.oMg):
+        t = coal.Transform3s()
+        t.setRotation(np.array(M.rotation))
+        t.setTranslation(np.array(M.translation))
+        hits += coal.collide(obj.geometry, t, box, tf, coal.CollisionRequest(), coal.CollisionResult()) > 0
+    return hits > 0
+
+
+def test_robot_at_a_base_pose_behind_a_wall_collides_there_not_at_the_origin(hebi11, ik_stack, tmp_path):
+    from modsyn import Box, Target, Task
+    wall_c, wall_s = (1.2, 0.0, 0.1), (0.05, 2.0, 2.0)
+    wall = Box(wall_c, wall_s)
+    a = Arrangement.parse(hebi11, "base-up > X5-9 > link-0.50 > X5-9 > tool")
+    B = _pose(p=(1.5, 0.0, 0.0))                  # 0.3 m behind the wall
+    at_base, at_origin = Robot(a, B), Robot(a)
+    q = np.array([math.pi, 0.0])                  # the link points along -x: through the wall, from the base
+    for robot, expected in ((at_base, True), (at_origin, False)):
+        path = tmp_path / f"{expected}.urdf"
+        robot.export_urdf(path)
+        assert _urdf_collides_with_box(path, q, wall_c, wall_s) is expected
+        assert robot.collision_checker((wall,)).collides(q) is expected
+    # the evaluators put the robot at the task's base: a target behind the wall is reached with the arm on its side
+    # of the wall; the same target without the base pose (0.5 m reach at the origin) is out of reach
+    T = at_base.fk([0.0, 0.0])                    # link along +x, away from the wall
+    task = Task((Target(T[:3, 3], T[:3, 2]),), boxes=(wall,), base=B)
+    ev = ik_stack.evaluate(a, task)
+    assert ev.feasible
+    path = tmp_path / "placed.urdf"
+    Robot(a, task.base).export_urdf(path)
+    model = pin.buildModelFromUrdf(str(path))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, ev.targets[0].joint_angles)
+    assert np.linalg.norm(data.oMf[model.getFrameId("tip")].translation - T[:3, 3]) <= task.eps_p
+    assert not _urdf_collides_with_box(path, ev.targets[0].joint_angles, wall_c, wall_s)
+    from dataclasses import replace
+    assert not ik_stack.evaluate(a, replace(task, base=None)).feasible
