@@ -13,6 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from .arrangement import Arrangement
+from .interfaces import BatchEvaluator
 from .robot import Robot
 from .task import Task
 
@@ -104,7 +105,7 @@ class EvaluatorStack:
         t0 = time.perf_counter()
         pairs = [(a if isinstance(a, Robot) else Robot(a), t) for a, t in pairs]
         first, rest = self.evaluators[0], self.evaluators[1:]
-        if hasattr(first, "evaluate_many"):
+        if isinstance(first, BatchEvaluator):
             results = first.evaluate_many(pairs)
         else:
             results = [first.evaluate(r, t, None) for r, t in pairs]

@@ -1,5 +1,6 @@
 """The four plugin groups. A plugin is a plain module with `@hookimpl` functions, registered under the entry-point
-group `modsyn`; first-party plugins are registered exactly like third-party ones."""
+group `modsyn`; first-party plugins are registered exactly like third-party ones. The classes a hook returns follow
+the protocols of `modsyn.interfaces` (checked when the registry loads them)."""
 from __future__ import annotations
 
 import pluggy
@@ -10,19 +11,21 @@ hookimpl = pluggy.HookimplMarker("modsyn")
 
 @hookspec
 def modsyn_module_sets():
-    """Return catalogues: `ModuleSet` objects and/or paths of JSON/YAML catalogue files."""
+    """Return catalogues: `ModuleSet` objects and/or paths of JSON/YAML catalogue files
+    (`modsyn.interfaces.ModuleSetProvider`)."""
 
 
 @hookspec
 def modsyn_evaluators():
-    """Return evaluator classes (see `modsyn.evaluation.Evaluator`)."""
+    """Return evaluator classes (`modsyn.interfaces.Evaluator`; optional parts `Prepares`, `BatchEvaluator`)."""
 
 
 @hookspec
 def modsyn_heuristics():
-    """Return heuristic classes (see `modsyn.search.Heuristic`)."""
+    """Return heuristic classes (`modsyn.interfaces.Heuristic`; optional parts `Prepares`, `CatalogueSpecific`,
+    `Trainable`)."""
 
 
 @hookspec
 def modsyn_searchers():
-    """Return searcher classes (see `modsyn.search.Searcher`)."""
+    """Return searcher classes (`modsyn.interfaces.Searcher`)."""

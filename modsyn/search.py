@@ -18,6 +18,7 @@ import numpy as np
 
 from .arrangement import Arrangement
 from .evaluation import Evaluation, EvaluatorStack
+from .interfaces import Prepares
 from .moduleset import ModuleSet
 from .task import Task
 
@@ -168,7 +169,7 @@ def search(task: Task, module_set: ModuleSet, searcher, evaluator: EvaluatorStac
            on_progress: Callable[[SearchContext], None] | None = None) -> SearchResult:
     # one-time set-up (loading networks, building and compiling functions) is not search time
     for part in [*evaluator.evaluators, heuristic]:
-        if hasattr(part, "prepare"):
+        if isinstance(part, Prepares):
             part.prepare(module_set, task)
     ctx = SearchContext(task, module_set, evaluator, heuristic, budget, seed, on_event)
     try:

@@ -7,9 +7,10 @@ import itertools
 
 from modsyn.arrangement import Arrangement
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable
 
 
-class BestFirst:
+class BestFirst(Configurable):
     name = "best-first"
     description = "best-first search over the module tree (Algorithm 1), guided by a heuristic plugin"
     options = {}

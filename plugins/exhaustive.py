@@ -28,23 +28,24 @@ import heapq
 from modsyn.arrangement import Arrangement
 from modsyn.bounds import CHECKS, Pruner
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable, Option, one_of
 
 ORDERS = ("bound", "cost")
 
 
-class Exhaustive:
+class Exhaustive(Configurable):
     name = "exhaustive"
     description = ("pruned exhaustive search (Althoff et al. 2019): complete robots cheapest first, length, base "
                    "and static-torque checks before any IK")
     options = {
-        "stop_at_first": (True, "stop at the first feasible robot, which is optimal in this order; false: go on "
-                                "through every arrangement until the budget"),
-        "order": ("bound", "heap key of a partial arrangement: bound (its cost plus the least cost a completion "
-                           "with enough reach adds) | cost (its own cost); complete robots come in cost order "
-                           "either way"),
+        "stop_at_first": Option(True, bool, "stop at the first feasible robot, which is optimal in this order; false: "
+                                            "go on through every arrangement until the budget"),
+        "order": Option("bound", str, "heap key of a partial arrangement: bound (its cost plus the least cost a "
+                                      "completion with enough reach adds) | cost (its own cost); complete robots come "
+                                      "in cost order either way", one_of("bound", "cost")),
     }
 
-    def __init__(self, registry=None, stop_at_first=True, order="bound"):
+    def __init__(self, registry=None, *, stop_at_first, order):
         if isinstance(stop_at_first, str):
             stop_at_first = stop_at_first.strip().lower() not in ("0", "false", "no", "off")
         self.stop_at_first = bool(stop_at_first)

@@ -20,6 +20,7 @@ import numpy as np
 from modsyn.arrangement import Arrangement
 from modsyn.chain import Chain, torque_overload
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable, Option, between, one_of
 
 CROSSOVERS = ("uniform", "one-point")
 FITNESS = ("error", "reached")
@@ -34,25 +35,30 @@ def _optional_int(value, what):
     return v
 
 
-class Genetic:
+class Genetic(Configurable):
     name = "genetic"
     description = "genetic algorithm over genes in [0,1)^n_max decoded into valid modules (paper 3.4)"
     options = {
-        "population": (30, "individuals per generation"),
-        "elite": (0.2, "fraction of each generation kept unchanged and used as parents"),
-        "crossover": ("uniform", "crossover of two parents' genes: uniform | one-point"),
-        "crossover_rate": (0.9, "probability that a child is a crossover of two parents (else a copy of one)"),
-        "mutation_rate": (0.1, "probability that each gene element is resampled"),
-        "generations": (None, "generations to run, the random first one included (None: until the budget)"),
-        "fitness": ("error", "target term: error (capped normalised IK error of unreached targets) | reached"),
-        "error_cap": (10.0, "cap on one unreached target's normalised IK error"),
-        "error_weight": (1.0, "penalty per unit of target error, in cost units"),
-        "patience": (100, "stop after this many generations that evaluate no new robot (None: never)"),
+        "population": Option(30, int, "individuals per generation", between(2, 100_000)),
+        "elite": Option(0.2, float, "fraction of each generation kept unchanged and used as parents",
+                        lambda v: None if 0 < v < 1 else "must be within (0, 1)"),
+        "crossover": Option("uniform", str, "crossover of two parents' genes: uniform | one-point",
+                            one_of("uniform", "one-point")),
+        "crossover_rate": Option(0.9, float, "probability that a child is a crossover of two parents (else a copy of "
+                                             "one)", between(0.0, 1.0)),
+        "mutation_rate": Option(0.1, float, "probability that each gene element is resampled", between(0.0, 1.0)),
+        "generations": Option(None, int, "generations to run, the random first one included (None: until the "
+                                         "budget)", between(1, 10_000_000)),
+        "fitness": Option("error", str, "target term: error (capped normalised IK error of unreached targets) | "
+                                        "reached", one_of("error", "reached")),
+        "error_cap": Option(10.0, float, "cap on one unreached target's normalised IK error", between(0.0, 1e6)),
+        "error_weight": Option(1.0, float, "penalty per unit of target error, in cost units", between(0.0, 1e6)),
+        "patience": Option(100, int, "stop after this many generations that evaluate no new robot (None: never)",
+                           between(1, 10_000_000)),
     }
 
-    def __init__(self, registry=None, population=30, elite=0.2, crossover="uniform", crossover_rate=0.9,
-                 mutation_rate=0.1, generations=None, fitness="error", error_cap=10.0, error_weight=1.0,
-                 patience=100):
+    def __init__(self, registry=None, *, population, elite, crossover, crossover_rate, mutation_rate, generations,
+                 fitness, error_cap, error_weight, patience):
         self.population = int(population)
         self.elite = float(elite)
         self.crossover = str(crossover)

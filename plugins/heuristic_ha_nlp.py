@@ -20,19 +20,20 @@ from modsyn import casadi_chain as cc
 from modsyn.bounds import remaining_reach
 from modsyn.chain import Chain
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable, Option, at_least, between
 
 
-class HaNLP:
+class HaNLP(Configurable):
     name = "ha-nlp"
     description = "Ha et al. 2018: per-target NLP of the partial robot's closest approach (CasADi), obstacles ignored"
     options = {
-        "c": (1.0, "weight of a metre of reach shortfall"),
-        "restarts": (4, "random restarts of each per-target NLP"),
-        "iterations": (20, "Levenberg-Marquardt iterations of each NLP"),
-        "seed": (0, "seed of the restarts"),
+        "c": Option(1.0, float, "weight of a metre of reach shortfall", between(0.0, 1e6)),
+        "restarts": Option(4, int, "random restarts of each per-target NLP", between(1, 1024)),
+        "iterations": Option(20, int, "Levenberg-Marquardt iterations of each NLP", between(1, 10_000)),
+        "seed": Option(0, int, "seed of the restarts", at_least(0)),
     }
 
-    def __init__(self, registry=None, c=1.0, restarts=4, iterations=20, seed=0):
+    def __init__(self, registry=None, *, c, restarts, iterations, seed):
         self.c = float(c)
         self.restarts = int(restarts)
         self.iterations = int(iterations)

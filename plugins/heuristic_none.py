@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable
 
 
-class NoHeuristic:
+class NoHeuristic(Configurable):
     name = "none"
     description = "uniform cost: h = -(w_J N_J + w_M M) of the child, so search goes by increasing cost"
     options = {}

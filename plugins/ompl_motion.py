@@ -32,6 +32,7 @@ import numpy as np
 
 from modsyn.evaluation import Evaluation, TargetResult
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable, Option, at_least, between
 
 
 def _ompl():
@@ -48,19 +49,22 @@ def geometric_planners() -> list[str]:
     return sorted(n for n in dir(og) if isinstance(getattr(og, n), type) and issubclass(getattr(og, n), ob.Planner))
 
 
-class OmplMotion:
+class OmplMotion(Configurable):
     name = "ompl-motion"
     description = ("collision-free joint-space path between consecutive targets' IK solutions "
                    "(OMPL RRTConnect, pinocchio + coal)")
     options = {
-        "planner": ("RRTConnect", "OMPL geometric planner (a class name of ompl.geometric)"),
-        "time_limit": (1.0, "planning seconds per segment; a segment not solved in time fails"),
-        "resolution": (0.001, "motion-check step as a fraction of the joint space's extent (OMPL's default: 0.01)"),
-        "simplify": (True, "shorten and smooth each found path with OMPL's path simplifier"),
-        "seed": (1, "seed of OMPL's random generators (combined with the module names and the segment)"),
+        "planner": Option("RRTConnect", str, "OMPL geometric planner (a class name of ompl.geometric)"),
+        "time_limit": Option(1.0, float, "planning seconds per segment; a segment not solved in time fails",
+                             between(0.0, 3600.0, open_low=True)),
+        "resolution": Option(0.001, float, "motion-check step as a fraction of the joint space's extent (OMPL's "
+                                           "default: 0.01)", between(0.0, 1.0, open_low=True)),
+        "simplify": Option(True, bool, "shorten and smooth each found path with OMPL's path simplifier"),
+        "seed": Option(1, int, "seed of OMPL's random generators (combined with the module names and the segment)",
+                       at_least(0)),
     }
 
-    def __init__(self, registry=None, planner="RRTConnect", time_limit=1.0, resolution=0.001, simplify=True, seed=1):
+    def __init__(self, registry=None, *, planner, time_limit, resolution, simplify, seed):
         self.planner = str(planner)
         self.time_limit = float(time_limit)
         self.resolution = float(resolution)

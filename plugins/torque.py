@@ -6,14 +6,16 @@ from __future__ import annotations
 from modsyn.chain import within_torque_limits
 from modsyn.evaluation import Evaluation, TargetResult
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable, Option, between
 
 
-class Torque:
+class Torque(Configurable):
     name = "torque"
     description = "static gravity torque of every actuator at each IK solution vs its peak torque (pinocchio RNEA)"
-    options = {"margin": (1.0, "fraction of each actuator's peak torque that may be used")}
+    options = {"margin": Option(1.0, float, "fraction of each actuator's peak torque that may be used",
+                                between(0.0, 1.0, open_low=True))}
 
-    def __init__(self, registry=None, margin=1.0):
+    def __init__(self, registry=None, *, margin):
         self.margin = float(margin)
 
     def evaluate(self, robot, task, previous=None) -> Evaluation:
