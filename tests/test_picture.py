@@ -7,10 +7,15 @@ rotations, written out here.
 """
 from __future__ import annotations
 
+import html
 import json
+import os
 import re
 import shutil
 import subprocess
+import sys
+import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +26,8 @@ from modsyn import Arrangement, Robot, Target, Task
 from modsyn.evaluation import Evaluation, TargetResult
 from modsyn.picture import robot_html, robot_png
 
-SHELF = Path(__file__).resolve().parents[1] / "examples" / "shelf-pick.json"
+ROOT = Path(__file__).resolve().parents[1]
+SHELF = ROOT / "examples" / "shelf-pick.json"
 ARM = ("base-up > X5-9 > bracket-heavy-right-outside > X5-9 > link-0.50 > X5-9 > link-0.50 > X5-9 > "
        "bracket-light-right > X5-9 > tool")
 SCENE_RE = re.compile(r'<script type="application/json" id="modsyn-scene">(.*?)</script>', re.S)
@@ -95,6 +101,42 @@ def test_png_one_joint_no_obstacles(one_joint, tmp_path):
     ev, task = one_joint
     assert task.obstacles == ()
     assert_nonblank_png(robot_png(ev, task, tmp_path / "one.png", title="a one-joint arm"), min_colors=200)
+
+
+def test_png_does_not_read_uninitialised_memory(shelf, tmp_path, monkeypatch):
+    """The README's first command used to print mplot3d's "overflow encountered in dot" now and then: polygons of
+    different vertex counts, handed over as a list, are padded by mplot3d with np.empty and the padding is projected
+    before it is masked. Here every fresh np.empty is full of the largest float, so whatever reads uninitialised
+    memory overflows every time instead of by chance."""
+    real_empty = np.empty
+
+    def poisoned(shape, dtype=float, *args, **kwargs):
+        out = real_empty(shape, dtype, *args, **kwargs)
+        if out.dtype.kind == "f":
+            out.fill(np.finfo(out.dtype).max)
+        return out
+
+    ev, task = shelf
+    monkeypatch.setattr(np, "empty", poisoned)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = robot_png(ev, task, tmp_path / "robot.png")
+    monkeypatch.undo()
+    assert [str(w.message) for w in caught] == []
+    assert_nonblank_png(out, min_colors=500)
+
+
+def test_readme_first_command_prints_no_warning(tmp_path):
+    """The README's first command as a user runs it (a shorter time limit), pictures included."""
+    modsyn = Path(sys.executable).with_name("modsyn")
+    out = tmp_path / "shelf-pick"
+    run = subprocess.run([str(modsyn), "search", "examples/shelf-pick.json", "--time-limit", "5", "--out", str(out)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    text = run.stdout + run.stderr
+    assert "warning" not in text.lower(), text
+    for name in ("result.json", "robot.png", "robot.html"):
+        assert (out / name).stat().st_size > 0
 
 
 # -- HTML --------------------------------------------------------------------------------------------------------------
@@ -173,12 +215,66 @@ def test_html_one_joint_no_obstacles(one_joint, tmp_path):
         np.testing.assert_allclose(np.array(c["tip"])[:3, 3], robot.fk(r.joint_angles)[:3, 3], rtol=0, atol=1e-9)
 
 
+def test_html_obstacles_are_the_task_boxes(shelf, tmp_path):
+    """Every obstacle mesh, placed by its pose, lies on its box's surface and spans the whole box; faces are tiled
+    no coarser than the sort step and the normals point out of the box."""
+    ev, task = shelf
+    sc = scene_of(robot_html(ev, task, tmp_path / "robot.html"))
+    step = sc["sort_step"]
+    for o, b in zip(sc["obstacles"], task.obstacles):
+        P = np.array(o["pose"]).reshape(3, 4)
+        V = np.array(o["vertices"]) @ P[:, :3].T + P[:, 3]
+        half = b.size / 2
+        rel = np.abs(V - b.center) / half
+        assert np.all(rel <= 1 + 1e-6) and np.allclose(rel.max(axis=1), 1.0, atol=1e-6)
+        np.testing.assert_allclose(V.min(axis=0), b.center - half, atol=1e-6)
+        np.testing.assert_allclose(V.max(axis=0), b.center + half, atol=1e-6)
+        for f, n in zip(o["faces"], np.array(o["normals"]) @ P[:, :3].T):
+            F = V[f]
+            assert np.max(np.ptp(F, axis=0)) <= step + 1e-9
+            assert abs(np.linalg.norm(n) - 1) < 1e-5 and n @ (F.mean(axis=0) - b.center) > 0
+        E = np.array(o["edges"]) @ P[:, :3].T + P[:, 3]
+        assert E.shape == (12, 2, 3) and np.allclose(np.abs(E - b.center), half, atol=1e-6)
+        # the faces cover the box: their areas add up to its surface
+        area = sum(np.linalg.norm(np.cross(V[f][2] - V[f][0], V[f][3] - V[f][1])) / 2 for f in o["faces"])
+        sx, sy, sz = b.size
+        assert area == pytest.approx(2 * (sx * sy + sy * sz + sz * sx), rel=1e-6)
+
+
 def test_title_cannot_break_out_of_the_page(one_joint, tmp_path):
     ev, task = one_joint
     title = '</script><script>alert(1)</script> & "x"'
     text = robot_html(ev, task, tmp_path / "t.html", title=title).read_text(encoding="utf-8")
     assert text.count("</script>") == 2 and "alert(1)</script>" not in text
     assert scene_of(tmp_path / "t.html")["title"] == title
+
+
+def test_title_naming_a_template_slot_stays_text(one_joint, tmp_path):
+    ev, task = one_joint
+    title = "__SCRIPT__ __SCENE__ __TITLE__"
+    text = robot_html(ev, task, tmp_path / "t.html", title=title).read_text(encoding="utf-8")
+    assert scene_of(tmp_path / "t.html")["title"] == title
+    assert f"<title>{title} - modsyn</title>" in text
+    assert text.count('"use strict"') == 1
+
+
+def test_viewer_ships_as_package_data(one_joint, tmp_path):
+    """The wheel carries viewer.js and viewer.html, and a page inlines exactly the shipped viewer."""
+    build = tmp_path / "src"      # a copy: building in the checkout would write build/ under everyone's feet
+    build.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, build / name)
+    for d in ("modsyn", "plugins", "module_sets"):
+        shutil.copytree(ROOT / d, build / d, ignore=shutil.ignore_patterns("__pycache__"))
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
+                    str(tmp_path / "dist"), str(build)], check=True, capture_output=True, timeout=600)
+    [wheel] = (tmp_path / "dist").glob("modsyn-*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        js = z.read("modsyn/picture/viewer.js").decode("utf-8")
+        assert "__SCRIPT__" in z.read("modsyn/picture/viewer.html").decode("utf-8")
+    ev, task = one_joint
+    text = robot_html(ev, task, tmp_path / "one.html").read_text(encoding="utf-8")
+    assert js.strip() and js in text
 
 
 def test_bad_inputs_are_refused(shelf, one_joint, tmp_path):
@@ -191,21 +287,54 @@ def test_bad_inputs_are_refused(shelf, one_joint, tmp_path):
 
 # -- the HTML as a browser draws it ------------------------------------------------------------------------------------
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+HEADLESS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+DRAWN_RE = re.compile(r'<canvas[^>]*\bdata-drawn="([^"]*)"')
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
+def in_chromium(page: Path, fragment: str, shot: Path) -> tuple[dict | None, list[str]]:
+    """Open the page headless (a fresh profile, no network) until its timers settle; returns what the viewer says it
+    drew (the canvas's data-drawn, None when the script never got there) and every console line of the page."""
+    profile = shot.parent / f"profile-{shot.stem}"
+    profile.mkdir()
+    run = subprocess.run([CHROMIUM, *HEADLESS, f"--user-data-dir={profile}", "--enable-logging=stderr", "--v=0",
+                          "--virtual-time-budget=5000", f"--screenshot={shot}", "--window-size=1200,800",
+                          "--dump-dom", page.resolve().as_uri() + fragment],
+                         capture_output=True, text=True, timeout=180, check=False)
+    m = DRAWN_RE.search(run.stdout)
+    console = [line for line in run.stderr.splitlines() if ":CONSOLE" in line]
+    return (json.loads(html.unescape(m.group(1))) if m else None), console
+
+
 @pytest.mark.parametrize("fragment", ["", "#T2&view=top"])
 def test_html_renders_in_headless_chromium(shelf, tmp_path, fragment):
+    if CHROMIUM is None:
+        # .ci/run installs chromium and sets MODSYN_REQUIRE_BROWSER, so CI never skips this test by accident.
+        if os.environ.get("MODSYN_REQUIRE_BROWSER"):
+            pytest.fail("MODSYN_REQUIRE_BROWSER is set but there is no chromium on the PATH")
+        pytest.skip("chromium is not installed (.ci/run installs it)")
     ev, task = shelf
     qs = [r.joint_angles for r in ev.targets]
     page = robot_html(ev, task, tmp_path / "robot.html", paths=[[qs[0], qs[1]]])
     shot = tmp_path / "shot.png"
-    profile = tmp_path / "profile"
-    profile.mkdir()
-    subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                    "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
-                    f"--screenshot={shot}", "--window-size=1200,800", page.resolve().as_uri() + fragment],
-                   capture_output=True, timeout=120, check=False)
+    drawn, console = in_chromium(page, fragment, shot)
+    assert console == [], "the page logged (an uncaught error is logged too):\n" + "\n".join(console)
+    assert drawn is not None, "the viewer never finished a frame"
+    sc = scene_of(page)
+    n, k = sc["n_joints"], len(sc["targets"])
+    if fragment:
+        # One arm (T2's), its n joint origins and every target marked; looking straight down.
+        assert drawn["selected"] == 1 and drawn["view"][0] == pytest.approx(-90) and drawn["view"][1] > 89.9
+        assert drawn["markers"] == n + k
+    else:
+        # Every target's arm with its joint origins, every target marked, every tool-axis arrow with its head.
+        assert drawn["selected"] == "all" and drawn["view"] == pytest.approx([-58, 24])
+        assert drawn["markers"] == k * n + k and drawn["arrowheads"] == k
+    assert drawn["polygons"] > 100 and drawn["segments"] > 50
     assert shot.exists(), "chromium wrote no screenshot"
-    # Right of the information panel only the canvas draws: colours there mean the JavaScript ran and drew.
-    assert_nonblank_png(shot, min_colors=100, box=(500, 0, 1200, 800))
+    # Right of the information panel only the canvas draws: there the target markers appear in their own colours.
+    im = assert_nonblank_png(shot, min_colors=100, box=(500, 0, 1200, 800))
+    seen = {tuple(c) for c in np.asarray(im).reshape(-1, 3)}
+    shown = [sc["targets"][1]] if fragment else sc["targets"]
+    for t in shown:
+        assert tuple(int(t["color"][i:i + 2], 16) for i in (1, 3, 5)) in seen, f"no {t['label']} marker drawn"
