@@ -142,3 +142,94 @@ def test_unknown_evaluator_option_refused(reg):
         reg.evaluator("casadi-ik", iteration=5)
     with pytest.raises(LookupError, match="unknown evaluator 'nope'"):
         reg.evaluator("nope")
+
+
+# -- spheres, cylinders and turned boxes -----------------------------------------------------------------------------
+def _raw_coal(kind, center, dims, R=np.eye(3)):
+    """The obstacle as coal geometry built here from its numbers (not from modsyn's obstacle values)."""
+    import coal
+    shape = {"sphere": lambda: coal.Sphere(dims[0]), "cylinder": lambda: coal.Cylinder(dims[0], dims[1]),
+             "box": lambda: coal.Box(*dims)}[kind]()
+    tf = coal.Transform3s()
+    tf.setRotation(np.array(R, dtype=float))
+    tf.setTranslation(np.array(center, dtype=float))
+    return shape, tf
+
+
+def _Rz(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+# each blocks a disc of radius >= 0.06 around the elbow at the arm's height
+BLOCKERS = {
+    "sphere": lambda c: ({"spheres": [{"center": c, "radius": 0.08}]}, ("sphere", (0.08,), np.eye(3))),
+    "cylinder": lambda c: ({"cylinders": [{"center": c, "radius": 0.06, "length": 0.3}]},
+                           ("cylinder", (0.06, 0.3), np.eye(3))),
+    "cylinder-tilted": lambda c: ({"cylinders": [{"center": c, "radius": 0.06, "length": 0.3, "axis": [1, 1, 1]}]},
+                                  None),
+    "turned-box": lambda c: ({"boxes": [{"center": c, "size": [0.12, 0.12, 0.3], "orientation": _Rz(0.7).tolist()}]},
+                             ("box", (0.12, 0.12, 0.3), _Rz(0.7))),
+}
+
+
+@pytest.mark.parametrize("kind", list(BLOCKERS))
+def test_sphere_cylinder_and_turned_box_force_the_other_elbow(kind, hebi11, ik_stack, urdf_check):
+    """As `test_obstacle_forces_the_other_elbow`, with each obstacle shape from a task file: over the left elbow it
+    leaves the right one; over both elbows the target is not reached. Claims re-checked from the URDF with coal
+    shapes built from the file's numbers."""
+    robot = Robot(Arrangement.parse(hebi11, "base-up > X5-9 > link-0.50 > X5-9 > link-0.50 > tool"))
+    z = 2 * 0.03105 + 2 * 0.04 + 0.05
+    q1 = math.acos(0.7)
+    elbows = [[0.5 * math.cos(q1), s * 0.5 * math.sin(q1), z - 0.05] for s in (1, -1)]
+    target = {"position": [0.7, 0.0, z], "axis": [0, 0, 1]}
+    obstacles, raw = BLOCKERS[kind](elbows[0])
+    task = Task.from_dict({"targets": [target], "obstacles": obstacles})
+    if raw is None:  # the tilted cylinder: its axis (1, 1, 1) / sqrt(3) as the z column of a rotation built by hand
+        z_ax = np.ones(3) / math.sqrt(3)
+        x_ax = np.array([1.0, -1.0, 0.0]) / math.sqrt(2)
+        raw = ("cylinder", (0.06, 0.3), np.column_stack([x_ax, np.cross(z_ax, x_ax), z_ax]))
+    check = urdf_check(robot)
+    check.obstacles = [_raw_coal(raw[0], elbows[0], raw[1], raw[2])]
+    ev = ik_stack.evaluate(robot, task)
+    verify(check, task, ev)
+    r = ev.targets[0]
+    assert r.reached
+    assert r.joint_angles[0] == pytest.approx(-q1, abs=0.05) and r.joint_angles[1] == pytest.approx(2 * q1, abs=0.05)
+    # the same shape over the other elbow too: every pose solution collides
+    both = {k: v + BLOCKERS[kind](elbows[1])[0][k] for k, v in obstacles.items()}
+    task2 = Task.from_dict({"targets": [target], "obstacles": both})
+    check.obstacles = [_raw_coal(raw[0], e, raw[1], raw[2]) for e in elbows]
+    ev = ik_stack.evaluate(robot, task2)
+    verify(check, task2, ev)
+    assert not ev.targets[0].reached and ev.targets[0].failure == "collision"
+    assert len(task2.obstacles) == 2 and {o.kind for o in task2.obstacles} == {raw[0]}
+
+
+def test_obstacle_values_interface():
+    """What an occupancy encoding reads: kind, center, rotation, size, placement, coal(), contains()."""
+    import coal
+    task = Task.from_dict({"targets": [{"position": [0.5, 0, 0], "axis": [0, 0, 1]}],
+                           "obstacles": {"spheres": [{"center": [0, 0.5, 0], "radius": 0.1}],
+                                         "cylinders": [{"center": [0, -0.5, 0], "radius": 0.1, "length": 0.4,
+                                                        "axis": [1, 0, 0]}],
+                                         "boxes": [{"center": [0, 0, 0.5], "size": [0.2, 0.1, 0.1],
+                                                    "quaternion": [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)]}]}})
+    box, sphere, cyl = task.obstacles
+    assert (box.kind, sphere.kind, cyl.kind) == ("box", "sphere", "cylinder")
+    assert isinstance(box.coal(), coal.Box) and isinstance(sphere.coal(), coal.Sphere)
+    assert isinstance(cyl.coal(), coal.Cylinder)
+    # the box turned a quarter about z: its long side lies along y
+    assert box.contains([0, 0.09, 0.5]) and not box.contains([0.09, 0, 0.5])
+    assert np.allclose(box.aabb()[1] - box.aabb()[0], [0.1, 0.2, 0.1])
+    assert cyl.contains([0.19, -0.5, 0]) and not cyl.contains([0, -0.5, 0.11])
+    assert np.allclose(cyl.rotation[:, 2], [1, 0, 0]) and np.allclose(cyl.placement[:3, 3], [0, -0.5, 0])
+    assert sphere.contains(np.array([[0, 0.59, 0], [0, 0.61, 0]])).tolist() == [True, False]
+    # a target inside any of them is refused, naming the obstacle
+    from modsyn.task import TaskError
+    with pytest.raises(TaskError, match="inside obstacles.cylinders\\[0\\]"):
+        Task.from_dict({"targets": [{"position": [0.15, -0.5, 0], "axis": [0, 0, 1]}],
+                        "obstacles": {"cylinders": [{"center": [0, -0.5, 0], "radius": 0.1, "length": 0.4,
+                                                     "axis": [1, 0, 0]}]}})
+    again = Task.from_dict(task.to_dict())
+    assert again.to_dict() == task.to_dict()
