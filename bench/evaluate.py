@@ -2,40 +2,40 @@
 
     python bench/evaluate.py [--robots 20] [--repeats 5] [--seed 0]
 
-Targets are made by FK of random collision-free joint angles of each robot, in a task with 10 random occupied voxels
-(none holding a target or the base), so every target is reachable and the fraction reached measures the IK itself.
+Targets are made by FK of random collision-free joint angles of each robot, in the benchmark protocol's random grid
+(0 to 10 occupied voxels, none holding a target or the base), so every target is reachable and the fraction reached
+measures the IK itself.
 Prints the median and quartiles of the evaluation time and the fraction of targets reached.
 """
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import time
 
 import numpy as np
 
 from modsyn import Robot, Target, Task
 from modsyn.arrangement import random_arrangement
+from modsyn.bench import machine_info
 from modsyn.evaluation import EvaluatorStack
 from modsyn.registry import registry
-from modsyn.task import Grid
+from modsyn.task import random_task
 
 
-def fk_task(robot, rng, n_targets=10, n_voxels=10) -> Task:
-    grid = Grid()
-    free = [v for v in np.ndindex(*grid.shape) if v != grid.voxel_of(np.zeros(3))]
-    occupied = tuple(free[i] for i in rng.choice(len(free), n_voxels, replace=False))
-    grid = Grid(occupied=occupied)
-    checker = robot.collision_checker([grid.voxel_box(v) for v in occupied])
+def fk_task(robot, rng, n_targets=10, max_voxels=10) -> Task:
+    """The protocol's random grid (`modsyn.task.random_task`: 0 to `max_voxels` occupied voxels, the base voxel
+    free) with targets made by FK of random joint angles, each outside the occupied voxels and collision-free."""
+    task = random_task(rng, n_targets, max_voxels)
+    grid = task.grid
+    checker = robot.collision_checker(list(task.obstacles))
     targets = []
     while len(targets) < n_targets:
         q = rng.uniform(robot.chain.lower, robot.chain.upper)
         T = robot.fk(q)
-        if grid.voxel_of(T[:3, 3]) in occupied or checker.collides(q):
+        if grid.voxel_of(T[:3, 3]) in grid.occupied or checker.collides(q):
             continue
         targets.append(Target(T[:3, 3], T[:3, 2]))
-    return Task(tuple(targets), grid)
+    return task.with_targets(targets)
 
 
 def main():
@@ -63,9 +63,10 @@ def main():
         reached += ev.n_reached
         total += len(ev.targets)
     t = np.array(times) * 1e3
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, no GPU")
+    m = machine_info()
+    print(f"machine: {m['processor']}, {m['cpus']} cores, GPU: {m['gpu']} (unused: evaluations run on the CPU)")
     print(f"{args.robots} random {args.joints}-joint {args.set} robots x {args.repeats} repeats, 10 targets x 16 "
-          f"restarts, 10 occupied voxels")
+          f"restarts, 0 to 10 occupied voxels (the protocol's grids)")
     print(f"evaluation time: median {np.median(t):.1f} ms (quartiles {np.percentile(t, 25):.1f} / "
           f"{np.percentile(t, 75):.1f} ms, max {t.max():.1f} ms)")
     print(f"FK-generated targets reached: {reached}/{total} = {reached / total:.1%}")

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import math
 import os
 import sys
@@ -24,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from modsyn.bench import _split, generate_sets, load_runs, run_benchmark, run_rows
+from modsyn.bench import generate_sets, load_runs, run_benchmark, run_rows, split_list
+from modsyn.files import atomic_write
 from modsyn.registry import registry
 from modsyn.search import Budget
 
@@ -78,7 +80,8 @@ def summarise(out: Path, reg=None) -> list[dict]:
                 rows.append({"set": set_dir.name, "module_types": n_types, "targets": int(cfg.name.split("-")[1]),
                              "method": method, "runs": len(rs), "found": sum(r["found"] for r in rs),
                              "first_seconds_q1": _quantile(t, 0.25), "first_seconds_median": _quantile(t, 0.5),
-                             "first_seconds_q3": _quantile(t, 0.75), "first_evaluations_median": _count(_quantile(ev, 0.5)),
+                             "first_seconds_q3": _quantile(t, 0.75),
+                             "first_evaluations_median": _count(_quantile(ev, 0.5)),
                              "budget_seconds": budget_s})
     return rows
 
@@ -92,11 +95,12 @@ def _cell(v, digits=2, budget=None) -> str:
 
 
 def write_summary(out: Path, rows: list[dict]) -> None:
-    with open(out / "scaling.csv", "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(COLUMNS)
-        for r in rows:
-            w.writerow(["inf" if isinstance(r[c], float) and math.isinf(r[c]) else r[c] for c in COLUMNS])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for r in rows:
+        w.writerow(["inf" if isinstance(r[c], float) and math.isinf(r[c]) else r[c] for c in COLUMNS])
+    atomic_write(out / "scaling.csv", buf.getvalue())
     methods = list(dict.fromkeys(r["method"] for r in rows))
     lines = ["# Scaling: time to first feasible robot", "",
              "Median (quartiles) seconds to the first feasible robot over the task sets of each configuration; a "
@@ -111,7 +115,7 @@ def write_summary(out: Path, rows: list[dict]) -> None:
                          f"{_cell(r['first_seconds_q3'], 2, b)} | "
                          f"{_cell(r['first_evaluations_median'], 0)} |")
         lines.append("")
-    (out / "scaling.md").write_text("\n".join(lines))
+    atomic_write(out / "scaling.md", "\n".join(lines))
     plot(out / "scaling.png", rows)
 
 
@@ -159,8 +163,10 @@ def plot(path: Path, rows: list[dict]) -> None:
     fig.suptitle("Time to first feasible robot: median, quartile bars (dashed: budget; a median beyond it is "
                  "not drawn)", fontsize=9)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
-    fig.savefig(path, dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
+    atomic_write(path, buf.getvalue())
 
 
 def main(argv=None) -> None:
@@ -178,8 +184,8 @@ def main(argv=None) -> None:
     a = p.parse_args(argv)
     reg = registry()
     if not a.summary_only:
-        run_all(a.out, _split([a.sets]), [int(k) for k in _split([a.targets])], _split([a.methods]), a.count, a.seed,
-                a.budget, a.workers, not a.no_progress, reg)
+        run_all(a.out, split_list([a.sets]), [int(k) for k in split_list([a.targets])], split_list([a.methods]),
+                a.count, a.seed, a.budget, a.workers, not a.no_progress, reg)
     rows = summarise(a.out, reg)
     write_summary(a.out, rows)
     print((a.out / "scaling.md").read_text())

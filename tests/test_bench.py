@@ -111,6 +111,30 @@ def test_every_run_is_written_once_with_its_history(pooled, tasks):
         assert ev.feasible and ev.cost == pytest.approx(r["best"]["cost"])
 
 
+def test_runs_are_what_search_gives_for_the_same_seed_and_budget(pooled, tasks):
+    """The harness adds nothing to a search and loses nothing of it: every run, recomputed here by calling
+    `search()` directly with hebi-11's evaluator (reach alone: it declares no other check), the seed (0) and the
+    evaluation budget, finds the same robots after the same evaluations. Only the timing fields may differ."""
+    from modsyn.search import Budget, search
+    reg = registry()
+    ms = reg.module_set("hebi-11")
+
+    def stable(event):
+        return None if event is None else (event["evaluations"], event["cost"], event["arrangement"])
+
+    for f in run_files(pooled):
+        r = json.loads(f.read_text())
+        searcher, _, heuristic = r["method"].partition("+")
+        result = search(Task.load(tasks / f"{r['task']}.json"), ms, reg.searcher(searcher),
+                        EvaluatorStack([reg.evaluator("casadi-ik")]), reg.heuristic(heuristic) if heuristic else None,
+                        Budget(evaluations=EVALS), 0)
+        assert r["evaluators"] == ["casadi-ik"]
+        assert (r["found"], r["evaluations"], r["stopped_by"]) == (result.feasible, result.evaluations,
+                                                                    result.stopped_by), f
+        assert [stable(e) for e in r["history"]] == [stable(e.to_dict()) for e in result.history], f
+        assert stable(r["first"]) == stable(result.first_feasible.to_dict()), f
+
+
 def test_csv_holds_one_row_per_run_file(pooled):
     rows = read_csv(pooled / "runs.csv")
     assert list(rows[0]) == ["set", "method", "task", "found", "first_seconds", "first_evaluations", "first_cost",
@@ -186,6 +210,75 @@ def test_resumed_benchmark_runs_each_missing_run_once(pooled, tasks, tmp_path):
     r = bench(tasks, out)
     assert r.exit_code == 0 and "0 run now, 6 already done" in r.output
     assert {f: f.stat().st_mtime_ns for f in files} == mtimes
+
+
+def test_bad_run_files_are_named_and_redone(pooled, tasks, tmp_path):
+    """What a disk, another program or a hand edit can leave in place of a run file never stops the benchmark:
+    each bad file is named in one warning line and its run is done again; one that no planned run replaces is left
+    out of the report."""
+    out = tmp_path / "bad"
+    shutil.copytree(pooled, out)
+    files = run_files(out)
+    good = json.loads(files[0].read_text())
+    wrong_type = dict(good, evaluations="60")
+    missing = {k: v for k, v in good.items() if k != "machine"}
+    bad = {files[0]: b"[]\n",
+           files[1]: b"\xff\xfe{" + files[1].read_bytes()[:40],
+           files[2]: files[2].read_bytes()[:100],
+           files[3]: json.dumps(wrong_type).encode(),
+           files[4]: json.dumps(missing).encode(),
+           files[5]: files[0].read_bytes()}  # a valid record, of another run
+    for f, data in bad.items():
+        f.write_bytes(data)
+    stale = out / "runs" / "hebi-11" / "genetic" / "no-such-task.json"
+    stale.write_bytes(b'{"set": "hebi-11", "set": "hebi-11"}')
+    r = bench(tasks, out, "--workers", 2)
+    assert r.exit_code == 0, r.output
+    assert "6 runs: 6 run now, 0 already done" in r.output
+    warnings = [line for line in r.output.splitlines() if line.startswith("warning: ")]
+    assert len(warnings) == 7, r.output
+    for f in bad:
+        [line] = [w for w in warnings if w.startswith(f"warning: {f}: ")]
+        assert line.endswith("the run is done again")
+    [line] = [w for w in warnings if str(stale) in w]
+    assert "appears twice" in line and line.endswith("left out of the report")
+    assert any("not UTF-8" in w for w in warnings) and any("evaluations is '60'" in w for w in warnings)
+    assert any("machine is missing" in w for w in warnings) and any("belongs elsewhere" in w for w in warnings)
+    assert all(json.loads(f.read_text())["found"] for f in files)
+    rows = read_csv(out / "runs.csv")
+    assert [[row[c] for c in STABLE] for row in rows] == [[row[c] for c in STABLE] for row in
+                                                          read_csv(pooled / "runs.csv")]
+
+
+@pytest.mark.parametrize("text, why", [
+    ('{"a": NaN}', "NaN is not a JSON number"),
+    ('{"a": 1, "a": 2}', "appears twice"),
+    ("[1, 2", "not valid JSON"),
+])
+def test_run_files_are_read_strictly(tmp_path, text, why):
+    from modsyn.bench import read_run
+    path = tmp_path / "run.json"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=why):
+        read_run(path)
+    record = fake_run("genetic", "a", (1.0, 3, 0.9))
+    for key, value in [("found", 1), ("evaluations", True), ("seconds", float("inf")), ("budget", {"seconds": None,
+                       "evaluations": None}), ("first", None), ("history", [{"seconds": 1.0}])]:
+        path.write_text(json.dumps(dict(record, **{key: value})))
+        with pytest.raises(ValueError):
+            read_run(path)
+    path.write_text(json.dumps(record))
+    assert read_run(path) == record
+
+
+def test_unreadable_task_file_is_named(tasks, tmp_path):
+    d = tmp_path / "sets"
+    shutil.copytree(tasks, d)
+    (d / "fk1.json").write_bytes(b"\xff\xfe not text")
+    r = invoke("bench", "--set", "hebi-11", "--methods", "genetic", "--sets", d, "--max-evaluations", 5,
+               "--no-progress", "--out", tmp_path / "o")
+    assert r.exit_code == 2 and str(d / "fk1.json") in r.output and "Traceback" not in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1
 
 
 def _children(pid: int) -> list[int]:
@@ -303,6 +396,27 @@ def test_dqn_without_weights_is_refused_when_asked_for(tasks, tmp_path):
     assert r.exit_code == 2 and "modsyn train" in r.output
 
 
+def test_harness_imports_neither_face_nor_plugins_nor_privates():
+    """The harness is core: it imports no CLI, no plugin and no catalogue package; the scripts in bench/ use the
+    public API of modsyn alone."""
+    import ast
+    root = Path(__file__).parents[1]
+    for path in sorted((root / "modsyn" / "bench").glob("*.py")) + sorted((root / "bench").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                module = ("modsyn.bench." if node.level == 1 else "modsyn." if node.level == 2 else "") + \
+                    (node.module or "")
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.Import):
+                module, names = "", [a.name for a in node.names]
+            else:
+                continue
+            for name in [module] + names if module else names:
+                assert not name.startswith(("modsyn.cli", "modsyn_plugins", "modsyn_module_sets")), (path, name)
+            if path.parent == root / "bench" and module.startswith("modsyn"):
+                assert not any(n.startswith("_") and not n.endswith("__") for n in names), (path, names)
+
+
 # -- the report from run files alone, with a DQN row to take ratios to -------------------------------------------------
 def fake_run(method, task, first=None, later=()):
     """A run record with the fields the report reads; `first` and `later` are (seconds, evaluations, cost)."""
@@ -310,10 +424,9 @@ def fake_run(method, task, first=None, later=()):
             for s, e, c in ([first] if first else []) + list(later)]
     return {"set": "hebi-11", "method": method, "task": task, "found": bool(hist),
             "first": hist[0] if hist else None, "best": hist[-1] if hist else None, "history": hist,
-            "evaluations": 100, "seconds": 300.0, "stopped_by": "time", "budget": {"seconds": 300.0,
-                                                                                  "evaluations": None},
-            "seed": 0, "executor": "test", "machine": {"host": "h", "cpus": 2, "processor": "p",
-                                                       "platform_processor": "", "gpu": "none"}}
+            "evaluations": 100, "seconds": 300.0, "stopped_by": "time",
+            "budget": {"seconds": 300.0, "evaluations": None}, "seed": 0, "task_sha256": "0" * 16, "executor": "test",
+            "machine": {"host": "h", "cpus": 2, "processor": "p", "platform_processor": "", "gpu": "none"}}
 
 
 def test_report_ratios_and_means_over_sets_found(tmp_path):

@@ -251,6 +251,21 @@ def test_import_refusals(tmp_path, body, message):
     assert "robot.hrdf" in str(e.value)
 
 
+def test_unreadable_files_are_named(tmp_path):
+    latin1 = tmp_path / "latin1.hrdf"
+    latin1.write_bytes(robot_xml('<actuator type="X5-9" tag="Gel\xe4nk"/>').encode("latin-1"))
+    torn = write(tmp_path, robot_xml('<actuator type="X5-9"/>')[:50], "torn.hrdf")
+    for path, message in ((latin1, "not UTF-8"), (torn, "not well-formed XML"),
+                          (tmp_path / "missing.hrdf", "cannot read")):
+        with pytest.raises(ValueError, match=message) as e:
+            import_hrdf([path], "bad")
+        assert str(e.value).startswith(f"{path}: ")
+    # the same text in UTF-8 is read, whatever the locale's encoding
+    utf8 = tmp_path / "utf8.hrdf"
+    utf8.write_bytes(robot_xml('<actuator type="X5-9" tag="Gel\xe4nk"/>').encode("utf-8"))
+    assert read_hrdf(utf8).elements[0].attrs["tag"] == "Gel\xe4nk"
+
+
 def test_hrdf_values():
     assert parse_formula("pi / 4") == pytest.approx(math.pi / 4)
     assert parse_formula("1 + 2 / (3 - 4) * 5") == pytest.approx(-9)
