@@ -51,11 +51,18 @@ class Arrangement:
 
     @classmethod
     def parse(cls, module_set: ModuleSet, text: str) -> "Arrangement":
-        """Parse the compact form `base-up > X5-9 > link-0.50 > tool` (also accepts commas)."""
-        parts = [p.strip() for p in text.replace(",", ">").split(">")]
-        parts = [p for p in parts if p]
-        if not parts:
+        """Parse the compact form `base-up > X5-9 > link-0.50 > tool` (also accepts commas). Refused: an empty
+        text, an empty name between separators (`>>`, or one at either end), a sequence that cannot be built
+        (ValueError); a name not in the catalogue (KeyError)."""
+        if not isinstance(text, str):
+            raise ValueError(f"an arrangement is text like 'base-up > X5-9 > tool', got {type(text).__name__}")
+        if not text.strip():
             raise ValueError("empty arrangement string")
+        parts = [p.strip() for p in text.replace(",", ">").split(">")]
+        empty = next((k for k, p in enumerate(parts) if not p), None)
+        if empty is not None:
+            raise ValueError(f"arrangement {text!r}: no module name at position {empty} (two separators in a row, "
+                             "or one at an end)")
         return cls.from_names(module_set, parts)
 
     def append(self, index: int) -> "Arrangement":

@@ -148,6 +148,11 @@ def tasks_check(files):
     """Validate task files; report each one's targets and obstacles."""
     for f in files:
         t = _load_task(f)
+        if t.module_set:  # a name must be installed, a catalogue path must exist and load
+            try:
+                _registry().module_set(t.module_set, relative_to=Path(f).parent)
+            except (ValueError, LookupError, OSError) as e:
+                raise UsageFailure(f"module_set: {e} (in {f})") from None
         click.echo(f"{f}: ok, {len(t.targets)} targets, {len(t.grid.occupied)} occupied voxels, {len(t.boxes)} boxes")
 
 

@@ -3,9 +3,15 @@
 An evaluator is a class with `name`, `description`, `options` ({option: (default, help)}) and
 `evaluate(robot, task, previous) -> Evaluation`, where `previous` is the result of the evaluator before it in the
 stack (None for the first). Evaluators only ever make targets harder to reach.
+
+Budgets: an evaluator whose `evaluate` (and `evaluate_many`) accepts a `deadline` keyword (a `time.perf_counter()`
+value) gets the stack's deadline and stops there, returning an Evaluation with `complete=False` whose unsolved targets
+are not reached (failure "time"). The stack skips the evaluators after a deadline has passed, and then counts no
+target as reached that not every evaluator has checked, so an incomplete evaluation never claims more than it knows.
 """
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field, replace
 from typing import Sequence
@@ -26,8 +32,9 @@ class TargetResult:
     axis_error: float                  # 1 - n . n_EE
     penetration: float = 0.0           # worst interpenetration depth (m) at joint_angles
     torques: np.ndarray | None = None  # static joint torques (Nm), when an evaluator computed them
-    failure: str = ""                  # why not reached: unreachable | collision | torque | motion
+    failure: str = ""                  # why not reached: unreachable | collision | torque | motion | time
     alternatives: list = field(default_factory=list, repr=False)  # other pose solutions, not collision-checked
+    orientation_error: float | None = None  # rad, geodesic angle to a full-pose target's orientation (else None)
 
     def to_dict(self) -> dict:
         return {
@@ -35,6 +42,7 @@ class TargetResult:
             "joint_angles": [float(x) for x in self.joint_angles],
             "position_error": float(self.position_error),
             "axis_error": float(self.axis_error),
+            **({"orientation_error": float(self.orientation_error)} if self.orientation_error is not None else {}),
             "penetration": float(self.penetration),
             "torques": None if self.torques is None else [float(x) for x in self.torques],
             **({"failure": self.failure} if self.failure else {}),
@@ -49,6 +57,7 @@ class Evaluation:
     evaluators: tuple[str, ...] = ()
     seconds: float = 0.0
     extra: dict = field(default_factory=dict)
+    complete: bool = True  # False: a deadline passed inside the evaluation (the targets not solved are not reached)
 
     @property
     def feasible(self) -> bool:
@@ -68,7 +77,7 @@ class Evaluation:
                 "module_set": self.arrangement.module_set.name, "feasible": self.feasible, "cost": self.cost,
                 "n_joints": self.arrangement.n_joints, "mass": self.arrangement.mass,
                 "targets_reached": self.n_reached, "targets": [t.to_dict() for t in self.targets],
-                "evaluators": list(self.evaluators), **self.extra}
+                "evaluators": list(self.evaluators), **({} if self.complete else {"complete": False}), **self.extra}
 
 
 class EvaluatorStack:
@@ -89,35 +98,70 @@ class EvaluatorStack:
         """The evaluator of that name in the stack, or None."""
         return next((e for e in self.evaluators if e.name == name), None)
 
-    def evaluate(self, arrangement: Arrangement | Robot, task: Task) -> Evaluation:
+    def evaluate(self, arrangement: Arrangement | Robot, task: Task, deadline: float | None = None) -> Evaluation:
+        """Run the stack; `deadline` (a time.perf_counter() value) bounds it, see the module docstring."""
         t0 = time.perf_counter()
         robot = arrangement if isinstance(arrangement, Robot) else Robot(arrangement)
         result = None
         for ev in self.evaluators:
-            result = ev.evaluate(robot, task, result)
+            if result is not None and _past(deadline):
+                result = _cut_short(result)
+                break
+            kw = {"deadline": deadline} if deadline is not None and _takes_deadline(ev.evaluate) else {}
+            result = _after(ev.evaluate(robot, task, result, **kw), result)
         self.evaluations += 1
         dt = time.perf_counter() - t0
         self.seconds += dt
         return replace(result, evaluators=self.names, seconds=dt)
 
-    def evaluate_many(self, pairs) -> list[Evaluation]:
+    def evaluate_many(self, pairs, deadline: float | None = None) -> list[Evaluation]:
         """Evaluate (arrangement or robot, task) pairs; the first evaluator batches them where it can."""
         t0 = time.perf_counter()
         pairs = [(a if isinstance(a, Robot) else Robot(a), t) for a, t in pairs]
         first, rest = self.evaluators[0], self.evaluators[1:]
         if isinstance(first, BatchEvaluator):
-            results = first.evaluate_many(pairs)
+            kw = {"deadline": deadline} if deadline is not None and _takes_deadline(first.evaluate_many) else {}
+            results = first.evaluate_many(pairs, **kw)
         else:
-            results = [first.evaluate(r, t, None) for r, t in pairs]
+            kw = {"deadline": deadline} if deadline is not None and _takes_deadline(first.evaluate) else {}
+            results = [first.evaluate(r, t, None, **kw) for r, t in pairs]
         for ev in rest:
-            results = [ev.evaluate(r, t, prev) for (r, t), prev in zip(pairs, results)]
+            if _past(deadline):
+                results = [_cut_short(r) for r in results]
+                break
+            kw = {"deadline": deadline} if deadline is not None and _takes_deadline(ev.evaluate) else {}
+            results = [_after(ev.evaluate(r, t, prev, **kw), prev) for (r, t), prev in zip(pairs, results)]
         self.evaluations += len(pairs)
         dt = time.perf_counter() - t0
         self.seconds += dt
         return [replace(r, evaluators=self.names, seconds=dt / len(pairs)) for r in results]
 
 
-def default_evaluators(module_set) -> list[str]:
+def _past(deadline: float | None) -> bool:
+    return deadline is not None and time.perf_counter() >= deadline
+
+
+def _takes_deadline(method) -> bool:
+    try:
+        return "deadline" in inspect.signature(method).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def _after(result: Evaluation, previous: Evaluation | None) -> Evaluation:
+    """An evaluator's result keeps its input's incompleteness (plugins need not carry the flag over)."""
+    return result if previous is None or previous.complete else replace(result, complete=False)
+
+
+def _cut_short(result: Evaluation) -> Evaluation:
+    """What an evaluation is worth when the evaluators after one were skipped: no target is known to be reached."""
+    targets = [t if not t.reached else replace(t, reached=False, failure="time", alternatives=[])
+               for t in result.targets]
+    return replace(result, targets=targets, complete=False)
+
+
+def default_evaluators(module_set, task=None) -> list[str]:
     """The evaluator stack a catalogue's hardware needs: reach (IK) always, then the checks its data declares
-    (`ModuleSet.checks`, e.g. `["torque"]` where the actuators' peak torques must be respected)."""
-    return ["casadi-ik", *module_set.checks]
+    (`ModuleSet.checks`, e.g. `["torque"]` where the actuators' peak torques must be respected), then those the task
+    asks for (`Task.checks`, e.g. a CoBRA task's joint torque constraint)."""
+    return list(dict.fromkeys(["casadi-ik", *module_set.checks, *getattr(task, "checks", ())]))

@@ -101,7 +101,15 @@ class SearchContext:
             return self.cache[arrangement]
         if self.out_of_budget():
             raise BudgetExhausted
-        ev = self.evaluator.evaluate(arrangement, self.task)
+        if self.budget.seconds is None:
+            ev = self.evaluator.evaluate(arrangement, self.task)
+        else:  # the evaluators look at the clock inside their batches: a huge task cannot overrun the budget
+            ev = self.evaluator.evaluate(arrangement, self.task, deadline=self._t0 + self.budget.seconds)
+        if not ev.complete:  # the clock ran out inside the evaluation: keep what it found, uncached, and stop
+            self.stopped_by = "time"
+            if self.best_infeasible is None or ev.n_reached > self.best_infeasible.n_reached:
+                self.best_infeasible = ev
+            raise BudgetExhausted
         self.evaluations += 1
         self.cache[arrangement] = ev
         if ev.feasible:

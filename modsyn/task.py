@@ -1,79 +1,76 @@
 """Tasks: workspace targets (position and tool axis), obstacles, tolerances and cost weights. Tasks are data."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .files import load_data_file, save_data_file
+from .files import DataFileError, load_data_file, save_data_file
+from .obstacles import Cylinder, Obstacle, Sphere
+from .rotations import angle_between, orthonormal, quaternion_matrix, rotation_problem
+from .taskfile import (TaskError, _number, _numbers, _unit, check_bounds, check_placement, check_sizes, grid_shape,
+                       restarts_value)
 
 DEFAULT_GRID = {"origin": (-0.625, -0.625, -0.625), "voxel_size": 0.25, "shape": (5, 5, 5)}
-DEFAULT_TOLERANCE = {"position": 0.01, "axis": 0.01}
+DEFAULT_TOLERANCE = {"position": 0.01, "axis": 0.01, "orientation": 0.01}  # m; 1 - cos; rad (full-pose targets)
 DEFAULT_WEIGHTS = {"joints": 0.025, "mass": 0.1}
 DEFAULT_RESTARTS = 16
-
-
-class TaskError(ValueError):
-    """A task file or task value is malformed; the message starts with the offending field."""
-
-    def __init__(self, field_name: str, reason: str):
-        self.field = field_name
-        super().__init__(f"{field_name}: {reason}")
-
-
-def _numbers(value, n: int | None, where: str) -> np.ndarray:
-    if isinstance(value, (str, bytes, dict)) or value is None:
-        raise TaskError(where, f"expected {'a list of ' + str(n) if n else 'a list of'} numbers, got {value!r}")
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TaskError(where, f"expected numbers, got {value!r}") from None
-    if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
-        raise TaskError(where, f"expected {n} numbers, got {arr.size if arr.ndim else 'a scalar'}")
-    if not np.all(np.isfinite(arr)):
-        raise TaskError(where, f"numbers must be finite, got {list(value)}")
-    return arr
-
-
-def _number(value, where: str, positive=False, nonnegative=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TaskError(where, f"expected a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise TaskError(where, f"must be finite, got {value!r}")
-    if positive and v <= 0:
-        raise TaskError(where, f"must be positive, got {value!r}")
-    if nonnegative and v < 0:
-        raise TaskError(where, f"must be >= 0, got {value!r}")
-    return v
 
 
 def _mapping(d, where: str, allowed: set[str]) -> dict:
     if not isinstance(d, dict):
         raise TaskError(where, f"expected a mapping, got {type(d).__name__}")
-    unknown = sorted(set(d) - allowed)
+    unknown = sorted(set(d) - allowed, key=str)
     if unknown:
         raise TaskError(f"{where}.{unknown[0]}" if where else unknown[0],
                         f"unknown key (allowed: {', '.join(sorted(allowed))})")
     return d
 
 
+def _rotation(d: dict, where: str) -> np.ndarray | None:
+    """The rotation of a mapping's `orientation` (3x3, rows) or `quaternion` ([w, x, y, z]) key; None if neither."""
+    if "orientation" in d and "quaternion" in d:
+        raise TaskError(f"{where}.quaternion", "give an orientation or a quaternion, not both")
+    if "quaternion" in d:
+        return quaternion_matrix(_unit(_numbers(d["quaternion"], 4, f"{where}.quaternion"), f"{where}.quaternion"))
+    if "orientation" not in d:
+        return None
+    raw = d["orientation"]
+    if not isinstance(raw, list) or len(raw) != 3 or not all(isinstance(row, list) for row in raw):
+        raise TaskError(f"{where}.orientation", f"expected a 3x3 rotation matrix (three rows), got {raw!r}")
+    R = np.array([_numbers(row, 3, f"{where}.orientation[{i}]") for i, row in enumerate(raw)])
+    problem = rotation_problem(R)
+    if problem:
+        raise TaskError(f"{where}.orientation", problem)
+    return R
+
+
 @dataclass(frozen=True, eq=False)
 class Target:
+    """A position and tool axis n; or a full pose, when `orientation` (the tool frame's 3x3 rotation) is given, whose
+    z axis is then the tool axis."""
+
     position: np.ndarray
-    axis: np.ndarray  # unit tool axis n
+    axis: np.ndarray | None = None  # unit tool axis n
+    orientation: np.ndarray | None = None
 
     def __post_init__(self):
         p = np.array(self.position, dtype=float)
-        n = np.array(self.axis, dtype=float)
-        norm = np.linalg.norm(n)
-        if norm < 1e-9:
-            raise TaskError("axis", "zero vector has no direction")
-        if abs(norm - 1.0) > 1e-12:  # an axis that is already unit is kept bit for bit, so save/load round trips
-            n = n / norm
+        R = None
+        if self.orientation is not None:
+            problem = rotation_problem(self.orientation)
+            if problem:
+                raise TaskError("orientation", problem)
+            R = orthonormal(self.orientation)
+            if self.axis is not None and np.linalg.norm(_unit(self.axis, "axis") - R[:, 2]) > 1e-6:
+                raise TaskError("axis", "differs from the z axis of the orientation")
+            R.setflags(write=False)
+            object.__setattr__(self, "orientation", R)
+        elif self.axis is None:
+            raise TaskError("axis", "missing (a target needs an axis or an orientation)")
+        n = _unit(R[:, 2] if R is not None else self.axis, "axis")  # an axis already unit is kept bit for bit
         p.setflags(write=False)
         n.setflags(write=False)
         object.__setattr__(self, "position", p)
@@ -81,16 +78,36 @@ class Target:
 
     @property
     def vector(self) -> np.ndarray:
+        """[p, n]: what the DQN sees, for a full-pose target too (n = the orientation's z axis)."""
         return np.concatenate([self.position, self.axis])
 
+    @property
+    def full_pose(self) -> bool:
+        return self.orientation is not None
+
+    def errors(self, T) -> tuple[float, float, float | None]:
+        """(position error |p_EE - p| in m, axis error 1 - n . n_EE, orientation error: the geodesic angle in rad
+        between the tool frame and the target orientation, None for a position + axis target) of a tip pose T."""
+        T = np.asarray(T, dtype=float)
+        ep = float(np.linalg.norm(T[:3, 3] - self.position))
+        ea = 1.0 - float(T[:3, 2] @ self.axis)
+        return ep, ea, (angle_between(self.orientation, T[:3, :3]) if self.orientation is not None else None)
+
     def to_dict(self) -> dict:
-        return {"position": [float(x) for x in self.position], "axis": [float(x) for x in self.axis]}
+        d = {"position": [float(x) for x in self.position], "axis": [float(x) for x in self.axis]}
+        if self.orientation is not None:
+            d["orientation"] = [[float(x) for x in row] for row in self.orientation]
+        return d
 
 
 @dataclass(frozen=True, eq=False)
-class Box:
+class Box(Obstacle):
+    """A box obstacle (see `modsyn.obstacles` for the interface all obstacles share); axis-aligned unless rotated."""
+
     center: np.ndarray
     size: np.ndarray
+    orientation: np.ndarray | None = None  # 3x3: the box's axes in the world
+    kind = "box"
 
     def __post_init__(self):
         c = np.array(self.center, dtype=float)
@@ -99,12 +116,32 @@ class Box:
         s.setflags(write=False)
         object.__setattr__(self, "center", c)
         object.__setattr__(self, "size", s)
+        if self.orientation is not None:
+            R = orthonormal(self.orientation)
+            R.setflags(write=False)
+            object.__setattr__(self, "orientation", R)
 
-    def contains(self, p) -> bool:
-        return bool(np.all(np.abs(np.asarray(p) - self.center) <= self.size / 2))
+    @property
+    def rotation(self) -> np.ndarray:
+        return np.eye(3) if self.orientation is None else self.orientation
+
+    @property
+    def dims(self) -> tuple[float, ...]:
+        return tuple(float(x) for x in self.size)
+
+    def coal(self):
+        import coal  # only where collisions are checked: task files load without it
+        return coal.Box(*self.size)
+
+    def contains(self, p):
+        inside = np.all(np.abs(self.local(p)) <= self.size / 2, axis=-1)
+        return bool(inside) if np.ndim(inside) == 0 else inside
 
     def to_dict(self) -> dict:
-        return {"center": [float(x) for x in self.center], "size": [float(x) for x in self.size]}
+        d = {"center": [float(x) for x in self.center], "size": [float(x) for x in self.size]}
+        if self.orientation is not None:
+            d["orientation"] = [[float(x) for x in row] for row in self.orientation]
+        return d
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,7 +180,9 @@ class Grid:
 
 @dataclass(frozen=True, eq=False)
 class Task:
-    """A design task. Tolerances: eps_p (m) and eps_n (1 - cos of the axis angle); weights w_J, w_M of eq. (5)."""
+    """A design task. Tolerances: eps_p (m), eps_n (1 - cos of the axis angle) and, for full-pose targets, eps_r (rad,
+    the geodesic angle to the target orientation, which then replaces the axis check); weights w_J, w_M of eq. (5).
+    `base`: the 4x4 pose of the robot's base in the world (None: at the origin)."""
 
     targets: tuple[Target, ...]
     grid: Grid = field(default_factory=Grid)
@@ -156,18 +195,52 @@ class Task:
     restarts: int = DEFAULT_RESTARTS
     name: str = "task"
     module_set: str | None = None
+    eps_r: float = DEFAULT_TOLERANCE["orientation"]
+    base: np.ndarray | None = None
+    spheres: tuple[Sphere, ...] = ()
+    cylinders: tuple[Cylinder, ...] = ()
+    checks: tuple[str, ...] = ()  # evaluators the task asks for beyond IK (e.g. "torque": a CoBRA tau constraint)
 
     def __post_init__(self):
         object.__setattr__(self, "targets", tuple(self.targets))
         object.__setattr__(self, "boxes", tuple(self.boxes))
+        object.__setattr__(self, "spheres", tuple(self.spheres))
+        object.__setattr__(self, "cylinders", tuple(self.cylinders))
+        object.__setattr__(self, "checks", tuple(self.checks))
+        if self.base is not None:
+            B = np.array(self.base, dtype=float)
+            problem = rotation_problem(B[:3, :3]) if B.shape == (4, 4) else "expected a 4x4 pose"
+            if problem:
+                raise TaskError("base", problem)
+            B[:3, :3] = orthonormal(B[:3, :3])
+            B.setflags(write=False)
+            object.__setattr__(self, "base", B)
         if not self.targets:
             raise TaskError("targets", "a task needs at least one target")
 
     # -- derived views ---------------------------------------------------------------------------------------------
     @property
-    def obstacles(self) -> tuple[Box, ...]:
-        """Every obstacle as a box: the occupied voxels first, then the free boxes."""
-        return tuple(self.grid.voxel_box(v) for v in self.grid.occupied) + self.boxes
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        """Every obstacle (see `modsyn.obstacles` for their interface): the occupied voxels first (as boxes), then
+        the boxes, the spheres and the cylinders."""
+        return tuple(self.grid.voxel_box(v) for v in self.grid.occupied) + self.boxes + self.spheres + self.cylinders
+
+    def errors(self, target: Target, T) -> tuple[float, float, float | None]:
+        return target.errors(T)
+
+    def reached(self, target: Target, T) -> bool:
+        """The reach rule: position within eps_p, and the orientation within eps_r (full pose) or else the axis
+        within eps_n."""
+        return self.within(target.errors(T))
+
+    def within(self, errors) -> bool:
+        ep, ea, er = errors
+        return ep <= self.eps_p and (er <= self.eps_r if er is not None else ea <= self.eps_n)
+
+    def error_score(self, errors) -> float:
+        """Pose error in tolerances (1 + 1 at the edge of both): the order in which IK solutions are tried."""
+        ep, ea, er = errors
+        return ep / self.eps_p + (er / self.eps_r if er is not None else ea / self.eps_n)
 
     def occupancy(self) -> np.ndarray:
         """The grid the DQN sees: the occupied voxels, plus every voxel whose centre lies inside a box.
@@ -182,12 +255,12 @@ class Task:
         occ = np.zeros(g.shape, dtype=np.float32)
         for v in g.occupied:
             occ[v] = 1.0
-        if self.boxes:
+        shapes = self.boxes + self.spheres + self.cylinders
+        if shapes:
             centres = g.origin + (np.stack(np.meshgrid(*[np.arange(n) for n in g.shape], indexing="ij"), -1)
                                   + 0.5) * g.voxel_size
-            for b in self.boxes:
-                inside = np.all(np.abs(centres - b.center) <= b.size / 2, axis=-1)
-                occ[inside] = 1.0
+            for b in shapes:
+                occ[b.contains(centres)] = 1.0
         occ.setflags(write=False)
         self.__dict__["_occupancy"] = occ
         return occ
@@ -204,7 +277,8 @@ class Task:
         return replace(self, targets=tuple(targets))
 
     # -- files -----------------------------------------------------------------------------------------------------
-    KEYS = {"name", "module_set", "targets", "obstacles", "tolerance", "weights", "payload", "restarts"}
+    KEYS = {"name", "module_set", "targets", "obstacles", "tolerance", "weights", "payload", "restarts", "base",
+            "checks"}
 
     def to_dict(self) -> dict:
         d: dict[str, Any] = {"name": self.name}
@@ -212,16 +286,27 @@ class Task:
             d["module_set"] = self.module_set
         d["targets"] = [t.to_dict() for t in self.targets]
         d["obstacles"] = {"grid": self.grid.to_dict(), "boxes": [b.to_dict() for b in self.boxes]}
+        for key in ("spheres", "cylinders"):
+            if getattr(self, key):
+                d["obstacles"][key] = [o.to_dict() for o in getattr(self, key)]
         d["tolerance"] = {"position": self.eps_p, "axis": self.eps_n}
+        if any(t.full_pose for t in self.targets) or self.eps_r != DEFAULT_TOLERANCE["orientation"]:
+            d["tolerance"]["orientation"] = self.eps_r
+        if self.base is not None:
+            d["base"] = {"position": [float(x) for x in self.base[:3, 3]],
+                         "orientation": [[float(x) for x in row] for row in self.base[:3, :3]]}
         d["weights"] = {"joints": self.w_joints, "mass": self.w_mass}
         d["payload"] = self.payload
         d["restarts"] = self.restarts
+        if self.checks:
+            d["checks"] = list(self.checks)
         return d
 
     @classmethod
     def from_dict(cls, d: Any) -> "Task":
         """Validate and build; every refusal names the field (`targets[2].axis: ...`)."""
         d = _mapping(d, "", cls.KEYS)
+        check_sizes(d)
         name = d.get("name", "task")
         if not isinstance(name, str):
             raise TaskError("name", f"expected a string, got {name!r}")
@@ -235,25 +320,23 @@ class Task:
         targets = []
         for i, t in enumerate(d["targets"]):
             where = f"targets[{i}]"
-            t = _mapping(t, where, {"position", "axis"})
-            for key in ("position", "axis"):
+            t = _mapping(t, where, {"position", "axis", "orientation", "quaternion"})
+            R = _rotation(t, where)
+            for key in ("position",) + (("axis",) if R is None else ()):
                 if key not in t:
                     raise TaskError(f"{where}.{key}", "missing")
             p = _numbers(t["position"], 3, f"{where}.position")
-            n = _numbers(t["axis"], 3, f"{where}.axis")
-            if np.linalg.norm(n) < 1e-9:
-                raise TaskError(f"{where}.axis", "zero vector has no direction")
-            targets.append(Target(p, n))
+            n = _unit(_numbers(t["axis"], 3, f"{where}.axis"), f"{where}.axis") if "axis" in t else None
+            if R is not None and n is not None and np.linalg.norm(n - R[:, 2]) > 1e-6:
+                raise TaskError(f"{where}.axis", f"differs from the z axis {R[:, 2].tolist()} of the orientation")
+            targets.append(Target(p, n, R))
 
-        obstacles = _mapping(d.get("obstacles", {}), "obstacles", {"grid", "boxes"})
+        obstacles = _mapping(d.get("obstacles", {}), "obstacles", {"grid", "boxes", "spheres", "cylinders"})
         g = _mapping(obstacles.get("grid", {}), "obstacles.grid", {"origin", "voxel_size", "shape", "occupied"})
         origin = _numbers(g.get("origin", DEFAULT_GRID["origin"]), 3, "obstacles.grid.origin")
         voxel = _number(g.get("voxel_size", DEFAULT_GRID["voxel_size"]), "obstacles.grid.voxel_size", positive=True)
         shape_raw = g.get("shape", list(DEFAULT_GRID["shape"]))
-        shape = _numbers(shape_raw, 3, "obstacles.grid.shape")
-        if np.any(shape < 1) or np.any(shape != np.round(shape)):
-            raise TaskError("obstacles.grid.shape", f"expected three positive whole numbers, got {shape_raw}")
-        shape_t = tuple(int(s) for s in shape)
+        shape_t = grid_shape(shape_raw)
         occupied = []
         occ_raw = g.get("occupied", [])
         if not isinstance(occ_raw, list):
@@ -274,7 +357,7 @@ class Task:
         boxes = []
         for k, b in enumerate(boxes_raw):
             where = f"obstacles.boxes[{k}]"
-            b = _mapping(b, where, {"center", "size"})
+            b = _mapping(b, where, {"center", "size", "orientation", "quaternion"})
             for key in ("center", "size"):
                 if key not in b:
                     raise TaskError(f"{where}.{key}", "missing")
@@ -282,33 +365,61 @@ class Task:
             s = _numbers(b["size"], 3, f"{where}.size")
             if np.any(s <= 0):
                 raise TaskError(f"{where}.size", f"sizes must be positive, got {b['size']}")
-            boxes.append(Box(c, s))
+            boxes.append(Box(c, s, _rotation(b, where)))
+        spheres, cylinders = [], []
+        for key, keys in (("spheres", ("center", "radius")), ("cylinders", ("center", "radius", "length"))):
+            raw = obstacles.get(key, [])
+            if not isinstance(raw, list):
+                raise TaskError(f"obstacles.{key}", f"expected a list of {{{', '.join(keys)}}}")
+            for k, o in enumerate(raw):
+                where = f"obstacles.{key}[{k}]"
+                o = _mapping(o, where, set(keys) | ({"axis"} if key == "cylinders" else set()))
+                for kk in keys:
+                    if kk not in o:
+                        raise TaskError(f"{where}.{kk}", "missing")
+                c = _numbers(o["center"], 3, f"{where}.center")
+                r = _number(o["radius"], f"{where}.radius", positive=True)
+                if key == "spheres":
+                    spheres.append(Sphere(c, r))
+                    continue
+                length = _number(o["length"], f"{where}.length", positive=True)
+                axis = _unit(_numbers(o.get("axis", [0, 0, 1]), 3, f"{where}.axis"), f"{where}.axis")
+                cylinders.append(Cylinder(c, r, length, axis))
 
-        tol = _mapping(d.get("tolerance", {}), "tolerance", {"position", "axis"})
+        tol = _mapping(d.get("tolerance", {}), "tolerance", {"position", "axis", "orientation"})
         eps_p = _number(tol.get("position", DEFAULT_TOLERANCE["position"]), "tolerance.position", positive=True)
         eps_n = _number(tol.get("axis", DEFAULT_TOLERANCE["axis"]), "tolerance.axis", positive=True)
+        eps_r = _number(tol.get("orientation", DEFAULT_TOLERANCE["orientation"]), "tolerance.orientation",
+                        positive=True)
+        base = None
+        if d.get("base") is not None:
+            b = _mapping(d["base"], "base", {"position", "orientation", "quaternion"})
+            R = _rotation(b, "base")
+            base = np.eye(4)
+            base[:3, :3] = np.eye(3) if R is None else R
+            base[:3, 3] = _numbers(b.get("position", [0, 0, 0]), 3, "base.position")
         w = _mapping(d.get("weights", {}), "weights", {"joints", "mass"})
         w_j = _number(w.get("joints", DEFAULT_WEIGHTS["joints"]), "weights.joints", nonnegative=True)
         w_m = _number(w.get("mass", DEFAULT_WEIGHTS["mass"]), "weights.mass", nonnegative=True)
         payload = _number(d.get("payload", 0.0), "payload", nonnegative=True)
-        restarts = d.get("restarts", DEFAULT_RESTARTS)
-        if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
-            raise TaskError("restarts", f"expected a whole number >= 1, got {restarts!r}")
+        restarts = restarts_value(d.get("restarts", DEFAULT_RESTARTS))
+        checks = d.get("checks", [])
+        if not isinstance(checks, list) or not all(isinstance(c, str) and c for c in checks):
+            raise TaskError("checks", f"expected a list of evaluator names (e.g. [torque]), got {checks!r}")
 
-        task = cls(tuple(targets), grid, tuple(boxes), eps_p, eps_n, w_j, w_m, payload, restarts, name, module_set)
-        for i, t in enumerate(task.targets):
-            v = grid.voxel_of(t.position)
-            if v is not None and v in grid.occupied:
-                raise TaskError(f"targets[{i}].position", f"inside the occupied voxel {list(v)}")
-            for k, b in enumerate(task.boxes):
-                if b.contains(t.position):
-                    raise TaskError(f"targets[{i}].position", f"inside obstacles.boxes[{k}]")
+        task = cls(tuple(targets), grid, tuple(boxes), eps_p, eps_n, w_j, w_m, payload, restarts, name, module_set,
+                   eps_r, base, tuple(spheres), tuple(cylinders), tuple(dict.fromkeys(checks)))
+        check_bounds(task)
+        check_placement(task)
         return task
 
     @classmethod
     def load(cls, path: str | Path) -> "Task":
         path = Path(path)
-        data = load_data_file(path)
+        try:
+            data = load_data_file(path)
+        except DataFileError as e:  # a file-level error (syntax, encoding) has no field: the file is named instead
+            raise TaskError(e.field or str(path), f"{e.reason} (in {path})" if e.field else e.reason) from None
         try:
             task = cls.from_dict(data)
         except TaskError as e:

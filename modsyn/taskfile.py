@@ -134,11 +134,11 @@ def _unit(v, where: str) -> np.ndarray:
     scale = float(np.max(np.abs(v))) if v.size else 0.0
     if scale == 0.0:
         raise TaskError(where, "zero vector has no direction")
-    norm = float(np.linalg.norm(v))
-    if math.isfinite(norm) and abs(norm - 1.0) <= 1e-12:
-        return v
     w = v / scale
-    return w / np.linalg.norm(w)
+    nw = float(np.linalg.norm(w))
+    if abs(scale * nw - 1.0) <= 1e-12:  # Python floats: a huge product is inf, without numpy's overflow warning
+        return v
+    return w / nw
 
 
 def _list_length(d: dict, key: str, where: str) -> int:

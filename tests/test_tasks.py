@@ -69,8 +69,8 @@ NAN, INF = float("nan"), float("inf")
 # (case id, file format, mutation of GOOD, the field the message must name)
 MALFORMED = [
     ("unknown-key", "json", _set(("colour",), "red"), "colour"),
-    ("unknown-key-yaml", "yaml", _set((OB, "spheres"), []), "obstacles.spheres"),
-    ("unknown-target-key", "json", _set((T, 0, "orientation"), [0, 0, 1]), "targets[0].orientation"),
+    ("unknown-key-yaml", "yaml", _set((OB, "meshes"), []), "obstacles.meshes"),
+    ("unknown-target-key", "json", _set((T, 0, "normal"), [0, 0, 1]), "targets[0].normal"),
     ("unknown-tolerance-key", "yaml", _set(("tolerance", "angle"), 5), "tolerance.angle"),
     ("position-wrong-length", "json", _set((T, 0, "position"), [0.1, 0.2]), "targets[0].position"),
     ("axis-wrong-length", "yaml", _set((T, 1, "axis"), [0, 0, 1, 0]), "targets[1].axis"),
