@@ -25,7 +25,7 @@ from modsyn.hookspecs import hookimpl
 from modsyn.interfaces import Configurable, Option, at_least, between
 
 BOX_BUCKETS = (0, 4, 8, 16, 32)  # compiled variants of the collision-aware step, by obstacle count
-CHUNK_COLUMNS = 4096  # restarts solved per batched call at most: bounds memory and the time between clock checks
+CHUNK_COLUMNS = 1024  # restarts solved per batched call at most: bounds memory and the time between clock checks
 
 
 def _j_max(n: int) -> int:
@@ -103,11 +103,13 @@ class CasadiIK(Configurable):
                 complete = False
                 break
             complete = self._solve(chunk, pairs, checkers, Qs, Ps, jm, results, deadline) and complete
+        datas = {}
         for k, i, R in items:
             if (k, i) not in results:
                 robot, task = pairs[k]
                 q = Qs[k][:robot.n_joints, i * R]
-                ep, ea, er = task.targets[i].errors(robot.fk(q))
+                data = datas.setdefault(k, robot.model.createData())
+                ep, ea, er = task.targets[i].errors(robot.fk(q, data))
                 results[(k, i)] = TargetResult(False, q, ep, ea, 0.0, failure="time", orientation_error=er)
         return [Evaluation(robot.arrangement, [results[(k, i)] for i in range(len(task.targets))],
                            task.cost(robot.arrangement), (self.name,), complete=complete)
