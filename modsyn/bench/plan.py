@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from ..interfaces import CatalogueSpecific
 from ..search import Budget
 
 BASELINE = "best-first+dqn"
@@ -58,8 +59,8 @@ def split_list(values: Iterable[str]) -> list[str]:
 
 
 def _heuristic_available(reg, name: str, module_set) -> bool:
-    check = getattr(reg.get_class("heuristics", name), "available_for", None)
-    return True if check is None else bool(check(module_set))
+    cls = reg.get_class("heuristics", name)
+    return not isinstance(cls, CatalogueSpecific) or bool(cls.available_for(module_set))
 
 
 def methods_for(reg, module_set, requested: Sequence[str] = ()) -> tuple[list[Method], list[str]]:

@@ -16,8 +16,8 @@ import numpy as np
 
 from ..search import Budget
 
-# per worker process: heuristics by (set, heuristic), warm-up seconds by (set, method)
-_worker: dict = {"heuristics": {}, "warm": {}}
+# per worker process: heuristics by (set, heuristic), and the (set, method) pairs warmed up
+_worker: dict = {"heuristics": {}, "warm": set()}
 
 
 def init_worker() -> None:
@@ -93,7 +93,8 @@ def run_one(spec: dict) -> dict:
     warm_key = (spec["set"], spec["method"])
     warmup = 0.0
     if warm_key not in _worker["warm"]:
-        warmup = _worker["warm"][warm_key] = _warm_up(ms, stack, heuristic, task)
+        warmup = _warm_up(ms, stack, heuristic, task)
+        _worker["warm"].add(warm_key)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
     b = spec["budget"]

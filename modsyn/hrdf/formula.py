@@ -1,6 +1,6 @@
-"""HRDF's value types (FORMAT.md "Formulas", "Rotation matrix", "Translation"): a formula of numbers, `pi`,
-+ - * / and parentheses, evaluated by a small recursive-descent parser (never by `eval`); rotations as nine
-row-major numbers or products of Rx/Ry/Rz terms; translations as three formulas."""
+"""HRDF's value types (FORMAT.md): a floating point formula of numbers, `pi`, + - * / and parentheses, read by a
+small recursive-descent parser (never by `eval`); a rotation as nine row-major numbers or a product of Rx/Ry/Rz
+terms; a translation as three formulas."""
 from __future__ import annotations
 
 import math
