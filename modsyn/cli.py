@@ -1,11 +1,14 @@
-"""The `modsyn` command line. Every error ends in one line on stderr and exit status 2."""
+"""The `modsyn` command line. Every refusal is one line on stderr, `modsyn: error: ...`, and exit status 2 (click's own
+usage errors included); a closed output pipe ends the command quietly."""
 from __future__ import annotations
 
+import errno
 import functools
 import json
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import click
@@ -20,13 +23,59 @@ class UsageFailure(click.ClickException):
         click.echo(f"modsyn: error: {self.format_message()}", err=True)
 
 
+class Modsyn(click.Group):
+    """The command group: click's errors (a bad `--seed abc`, a missing `--out`) as one line, plugin warnings as one
+    line each, and a reader that closes the pipe (`modsyn sets | head -2`) ends the command without a word."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        with warnings.catch_warnings():
+            warnings.showwarning = functools.partial(_show_warning, warnings.showwarning)
+            try:
+                code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+            except click.ClickException as e:
+                message = " ".join(e.format_message().split())
+                hint = f" (see: {e.ctx.command_path} --help)" if isinstance(e, click.UsageError) and e.ctx else ""
+                click.echo(f"modsyn: error: {message}{hint}", err=True)
+                sys.exit(2)
+            except click.Abort:
+                click.echo("modsyn: error: aborted", err=True)
+                sys.exit(1)
+            except BrokenPipeError:
+                _quiet_pipe()
+            except OSError as e:
+                if e.errno != errno.EPIPE:
+                    raise
+                _quiet_pipe()
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _quiet_pipe():
+    # the reader is gone: point stdout at /dev/null so the interpreter's final flush has nowhere to fail
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    sys.exit(1)
+
+
+def _show_warning(show, message, category, filename, lineno, file=None, line=None):
+    from .registry import PluginWarning
+    if issubclass(category, PluginWarning):
+        click.echo(f"modsyn: warning: {message}", err=True)
+    else:
+        show(message, category, filename, lineno, file, line)
+
+
 def friendly(fn):
     """Turn expected failures (bad files, unknown names, bad values) into one-line errors."""
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except click.ClickException:
+        except (click.ClickException, BrokenPipeError):
             raise
         except (ValueError, LookupError, OSError) as e:
             msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
@@ -58,20 +107,24 @@ def _load_task(path):
 
 
 def _parse_options(pairs, what):
-    """`--option name=value` pairs; values parsed as JSON where they can be."""
+    """`--option name=value` pairs as text; each plugin's option table types them (`Registry.options`)."""
     out = {}
     for p in pairs:
-        if "=" not in p:
+        k, sep, v = p.partition("=")
+        if not sep or not k.strip():
             raise UsageFailure(f"{what} option {p!r}: expected NAME=VALUE")
-        k, v = p.split("=", 1)
-        try:
-            out[k] = json.loads(v)
-        except json.JSONDecodeError:
-            out[k] = v
+        if k in out:
+            raise UsageFailure(f"{what} option {k}: given twice ({out[k]!r} and {v!r})")
+        out[k] = v
     return out
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def _plugin(reg, group, name, pairs, what):
+    """A plugin made from command-line option text, typed and checked by its option table."""
+    return reg.create(group, name, **reg.options(group, name, _parse_options(pairs, what), text=True))
+
+
+@click.group(cls=Modsyn, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="modsyn")
 def main():
     """Design modular serial robots for a task."""
@@ -105,7 +158,8 @@ def sets(ctx):
 @click.argument("name")
 @friendly
 def sets_show(name):
-    """Print each module of a set: kind, mass, joint limits and torque, allowed successors."""
+    """Print each module of a set (an installed NAME or a catalogue FILE): kind, mass, joint limits and torque,
+    allowed successors."""
     ms = _registry().module_set(name)
     click.echo(f"{ms.name}: {ms.description} (n_max {ms.n_max})")
     click.echo(f"{'#':>2}  {'module':<28} {'kind':<12} {'mass kg':>8}  {'joint (limits rad, peak Nm)':<30} successors")
@@ -156,74 +210,131 @@ def tasks_check(files):
         click.echo(f"{f}: ok, {len(t.targets)} targets, {len(t.grid.occupied)} occupied voxels, {len(t.boxes)} boxes")
 
 
+# CoBRA task files (modsyn/cobra.py)
+@tasks.command("from-cobra")
+@click.argument("files", nargs=-1, required=True, type=click.Path())
+@click.option("--out", "outdir", type=click.Path(file_okay=False), required=True, help="directory for the task files")
+@friendly
+def tasks_from_cobra(files, outdir):
+    """CoBRA task JSON files to modsyn task files (OUT/<file name>); what is refused is named, per file."""
+    from .cobra import CobraError, import_cobra
+    from .files import save_data_file
+    out, refused = Path(outdir), 0
+    for f in files:
+        try:
+            imp = import_cobra(f)
+        except CobraError as e:
+            refused += 1
+            click.echo(f"modsyn: error: {e}", err=True)
+            continue
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / f"{Path(f).stem}.json"
+        save_data_file(imp.task.to_dict(), path)
+        click.echo(f"{f}: wrote {path} ({len(imp.task.targets)} targets, {len(imp.task.obstacles)} obstacles)")
+        for note in imp.notes:
+            click.echo(f"  {note}")
+    if refused:
+        raise UsageFailure(f"{refused} of {len(files)} CoBRA file(s) refused (each named above)")
+
+
+@tasks.command("to-cobra")
+@click.argument("task_file", type=click.Path())
+@click.option("--out", type=click.Path(dir_okay=False), required=True, help="CoBRA task JSON to write")
+@friendly
+def tasks_to_cobra(task_file, out):
+    """A modsyn task file as a CoBRA task (full-pose targets; see modsyn/cobra.py for what has no CoBRA form)."""
+    from .cobra import export_cobra
+    from .files import atomic_write
+    task = _load_task(task_file)
+    atomic_write(Path(out), json.dumps(export_cobra(task), indent=2) + "\n")
+    click.echo(f"wrote {out}: {len(task.targets)} goals, {len(task.obstacles)} obstacles")
+
+
 # -- evaluation ------------------------------------------------------------------------------------------------------
-def _evaluator_stack(reg, names, module_set, options=()):
+def _evaluator_stack(reg, names, module_set, options=(), task=None):
     from .evaluation import EvaluatorStack, default_evaluators
-    names = list(names) or default_evaluators(module_set)
+    names = list(names) or default_evaluators(module_set, task)
+    from .interfaces import options_of
     opts = _parse_options(options, "evaluator")
-    stack = []
+    stack, used = [], set()
     for n in names:
-        cls = reg.get_class("evaluators", n)
-        mine = {k: v for k, v in opts.items() if k in getattr(cls, "options", {})}
-        stack.append(reg.evaluator(n, **mine))
-    unused = set(opts) - {k for n in names for k in getattr(reg.get_class("evaluators", n), "options", {})}
+        try:
+            declared = options_of(reg.get_class("evaluators", n))
+        except LookupError as e:
+            if n in module_set.checks:  # the catalogue's data asked for it
+                raise UsageFailure(f"module set {module_set.name}: checks: {e}") from None
+            raise
+        mine = {k: v for k, v in opts.items() if k in declared}
+        used |= set(mine)
+        stack.append(reg.create("evaluators", n, **reg.options("evaluators", n, mine, text=True)))
+    unused = set(opts) - used
     if unused:
-        raise UsageFailure(f"no chosen evaluator has option(s) {', '.join(sorted(unused))}")
+        raise UsageFailure(f"--option {', '.join(sorted(unused))}: no chosen evaluator ({', '.join(names)}) has "
+                           f"such an option")
     return EvaluatorStack(stack)
 
 
-def _resolve_set(reg, set_name, task):
-    name = set_name or task.module_set
-    if not name:
-        raise UsageFailure("no module set: pass --set NAME or give the task file a `module_set`")
-    return reg.module_set(name)
+def _resolve_set(reg, set_name, task, task_file):
+    """--set (a name, or a catalogue file from the working directory), else the task file's `module_set` (a name, or
+    a catalogue file from the task file's folder)."""
+    if set_name:
+        return reg.module_set(set_name)
+    if not task.module_set:
+        raise UsageFailure("no module set: pass --set NAME|FILE or give the task file a `module_set`")
+    return reg.module_set(task.module_set, relative_to=Path(task_file).parent)
 
 
-def write_result(out: Path, evaluation, extra: dict) -> Path:
-    out.mkdir(parents=True, exist_ok=True)
-    from .files import json_default
-    from .robot import Robot
-    d = evaluation.to_dict()
-    d.update(extra)
-    (out / "result.json").write_text(json.dumps(d, indent=2, default=json_default) + "\n")
-    Robot(evaluation.arrangement).export_urdf(out / "robot.urdf")
-    return out / "result.json"
+def _set_record(reg, ms) -> dict:
+    """What a result records of a catalogue that came from a file: the file, so `modsyn export` finds it again."""
+    from .registry import is_catalogue_path
+    src = reg.file_of(ms)
+    return {"module_set_file": src} if src else {}
+
+
+OVERWRITE = click.option("--overwrite", is_flag=True,
+                         help="replace the result files already in OUT (a directory holding other files is refused)")
 
 
 @main.command()
 @click.argument("task_file", type=click.Path())
-@click.option("--set", "set_name", help="module set (default: the task file's module_set)")
+@click.option("--set", "set_name", help="module set name or catalogue file (default: the task file's module_set)")
 @click.option("--arrangement", "arrangement_text", required=True,
               help='modules in order, e.g. "base-up > X5-9 > link-0.50 > X5-9 > tool"')
 @click.option("--evaluator", "evaluators", multiple=True, help="evaluator plugin, repeatable, in order")
 @click.option("--option", "options", multiple=True, help="evaluator option NAME=VALUE, repeatable")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="result directory")
+@OVERWRITE
 @friendly
-def evaluate(task_file, set_name, arrangement_text, evaluators, options, out):
+def evaluate(task_file, set_name, arrangement_text, evaluators, options, out, overwrite):
     """Evaluate one arrangement on a task; writes OUT/result.json and OUT/robot.urdf."""
     from .arrangement import Arrangement
+    from .results import check_result_dir, clear_result_dir, write_result
+    check_result_dir(Path(out), overwrite)
     reg = _registry()
     task = _load_task(task_file)
-    ms = _resolve_set(reg, set_name, task)
+    ms = _resolve_set(reg, set_name, task, task_file)
     arrangement = Arrangement.parse(ms, arrangement_text)
     if not arrangement.complete:
         raise UsageFailure(f"the arrangement must end with an end-effector: {arrangement}")
-    stack = _evaluator_stack(reg, evaluators, ms, options)
+    stack = _evaluator_stack(reg, evaluators, ms, options, task)
     t0 = time.perf_counter()
     ev = stack.evaluate(arrangement, task)
     seconds = time.perf_counter() - t0
-    path = write_result(Path(out), ev, {"task": task.name, "evaluations": stack.evaluations, "seconds": seconds})
+    clear_result_dir(Path(out), overwrite)
+    path = write_result(Path(out), ev, {"task": task.name, "evaluations": stack.evaluations, "seconds": seconds,
+                                        **_set_record(reg, ms)}, task)
     click.echo(f"{arrangement}: {'feasible' if ev.feasible else 'infeasible'}, {ev.n_reached}/{len(ev.targets)} "
                f"targets, cost {ev.cost:.4f}, {seconds * 1e3:.0f} ms -> {path}")
 
 
-
 # -- search ----------------------------------------------------------------------------------------------------------
 def default_heuristic(reg, module_set) -> str:
-    """The learned heuristic where weights exist for the set, else the NLP heuristic of Ha et al."""
+    """The learned heuristic where it is available for the set (`CatalogueSpecific.available_for`), else the NLP
+    heuristic of Ha et al."""
+    from .interfaces import CatalogueSpecific
     if "dqn" in reg.names("heuristics"):
         cls = reg.get_class("heuristics", "dqn")
-        if getattr(cls, "available_for", lambda ms: False)(module_set):
+        if isinstance(cls, CatalogueSpecific) and cls.available_for(module_set):
             return "dqn"
     return "ha-nlp"
 
@@ -249,12 +360,16 @@ class ProgressLine:
         now = ctx.elapsed()
         if now - self.last >= (0.1 if self.tty else 5.0):
             self.last = now
-            self.show(now, ctx.evaluations, ctx.best)
+            self.show(now, ctx.evaluations, ctx.best, bound=ctx.bound())
 
-    def show(self, seconds, evaluations, best, final=False):
+    def show(self, seconds, evaluations, best, final=False, bound=None):
+        from .search import optimality_gap
         limit = f"/{self.budget.seconds:g}" if self.budget.seconds else ""
         ev_limit = f"/{self.budget.evaluations}" if self.budget.evaluations else ""
-        best = f"best {best.cost:.4f}" if best else "no feasible robot yet"
+        gap = optimality_gap(best.cost if best else None, bound)
+        bound = "" if bound is None else ", bound none feasible" if bound == float("inf") else f", bound {bound:.4f}"
+        best = (f"best {best.cost:.4f}{bound}" + ("" if gap is None else f", gap {100 * gap:.0f}%")) if best else \
+            f"no feasible robot yet{bound}"
         line = f"search {seconds:6.1f}{limit} s  evaluations {evaluations}{ev_limit}  {best}"
         if self.tty:
             click.echo("\r" + line.ljust(78), nl=final, err=True)
@@ -264,7 +379,7 @@ class ProgressLine:
 
 @main.command("search")
 @click.argument("task_file", type=click.Path())
-@click.option("--set", "set_name", help="module set (default: the task file's module_set)")
+@click.option("--set", "set_name", help="module set name or catalogue file (default: the task file's module_set)")
 @click.option("--searcher", default="best-first", show_default=True, help="searcher plugin")
 @click.option("--heuristic", help="heuristic plugin (default: dqn where trained weights exist, else ha-nlp)")
 @click.option("--evaluator", "evaluators", multiple=True,
@@ -274,29 +389,37 @@ class ProgressLine:
 @click.option("--heuristic-option", "heuristic_options", multiple=True, help="heuristic option NAME=VALUE")
 @click.option("--time-limit", type=float, help="search seconds (default 60 when no budget is given)")
 @click.option("--max-evaluations", type=int, help="complete robots to evaluate at most")
+@click.option("--prove", is_flag=True, help="go on until the best robot is proven optimal (gap 0) or the budget "
+                                            "ends; with no budget given, no time limit")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--pictures/--no-pictures", default=True, show_default=True, help="write robot.png and robot.html")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="result directory")
+@OVERWRITE
 @friendly
 def search_command(task_file, set_name, searcher, heuristic, evaluators, options, searcher_options,
-                   heuristic_options, time_limit, max_evaluations, seed, pictures, out):
+                   heuristic_options, time_limit, max_evaluations, prove, seed, pictures, out, overwrite):
     """Search for the cheapest robot that reaches every target of TASK_FILE."""
+    from .results import check_result_dir, clear_result_dir, write_result
     from .search import Budget, search
+    check_result_dir(Path(out), overwrite)
     reg = _registry()
     task = _load_task(task_file)
-    ms = _resolve_set(reg, set_name, task)
-    if time_limit is None and max_evaluations is None:
+    ms = _resolve_set(reg, set_name, task, task_file)
+    if time_limit is None and max_evaluations is None and not prove:
         time_limit = 60.0
-    budget = Budget(time_limit, max_evaluations)
-    stack = _evaluator_stack(reg, evaluators, ms, options)
+    budget = Budget(time_limit, max_evaluations, prove=prove)
+    stack = _evaluator_stack(reg, evaluators, ms, options, task)
     heuristic = heuristic or default_heuristic(reg, ms)
-    h = reg.heuristic(heuristic, **_parse_options(heuristic_options, "heuristic"))
-    s = reg.searcher(searcher, **_parse_options(searcher_options, "searcher"))
+    h = _plugin(reg, "heuristics", heuristic, heuristic_options, "heuristic")
+    searcher_opts = _parse_options(searcher_options, "searcher")
+    if prove and "prove" in reg.get_class("searchers", searcher).options:
+        searcher_opts.setdefault("prove", True)
+    s = reg.create("searchers", searcher, **reg.options("searchers", searcher, searcher_opts, text=True))
     click.echo(f"searching {task.name} ({len(task.targets)} targets, {len(task.obstacles)} obstacles) with {ms.name}: "
                f"{searcher} + {heuristic}, evaluators {' + '.join(stack.names)}", err=True)
     progress = ProgressLine(budget)
     result = search(task, ms, s, stack, h, budget, seed, on_event=progress.event, on_progress=progress.tick)
-    progress.show(result.seconds, result.evaluations, result.best, final=True)
+    progress.show(result.seconds, result.evaluations, result.best, final=True, bound=result.lower_bound)
     answer = result.answer
     if answer is None:
         raise UsageFailure("the search evaluated no complete robot within its budget")
@@ -304,11 +427,12 @@ def search_command(task_file, set_name, searcher, heuristic, evaluators, options
                     "evaluators": [_plugin_entry(reg, e) for e in stack.evaluators]}
     extra = {"task": task.name, "searcher": searcher, "heuristic": heuristic, "seed": seed,
              "budget": {"seconds": budget.seconds, "evaluations": budget.evaluations},
-             **result.summary(), "plugins": plugins_used}
+             **result.summary(), "plugins": plugins_used, **_set_record(reg, ms)}
     if not result.feasible:
         extra["note"] = "no feasible robot found: this is the best infeasible one (most targets reached, then cheapest)"
     outdir = Path(out)
-    write_result(outdir, answer, extra)
+    clear_result_dir(outdir, overwrite)
+    write_result(outdir, answer, extra, task)
     if pictures:
         from .picture import robot_html, robot_png
         robot_png(answer, task, outdir / "robot.png")
@@ -328,24 +452,30 @@ def _plugin_entry(reg, obj) -> dict:
 
 # -- training --------------------------------------------------------------------------------------------------------
 @main.command()
-@click.option("--set", "set_name", required=True, help="module set to train for")
+@click.option("--set", "set_name",
+              help="train for this catalogue (name or file); default: across random kits (the universal network)")
+@click.option("--init", help="start from these weights: a checkpoint path or a shipped name (e.g. universal)")
 @click.option("--heuristic", default="dqn", show_default=True, help="a trainable heuristic plugin")
 @click.option("--episodes", type=int, help="stop after this many episodes")
 @click.option("--minutes", type=float, help="stop after this much wall time")
 @click.option("--resume", is_flag=True, help="continue the run in OUT from its last checkpoint")
+@click.option("--ray", "ray_address", metavar="ADDRESS",
+              help="evaluate rollouts as Ray tasks: `local` starts Ray here, else a cluster address")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--option", "options", multiple=True, help="training hyper-parameter NAME=VALUE (see the plugin)")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="run directory")
 @friendly
-def train(set_name, heuristic, episodes, minutes, resume, seed, options, out):
+def train(set_name, init, heuristic, episodes, minutes, resume, ray_address, seed, options, out):
     """Train a learned heuristic; OUT gets best.pt (kept by validation), last.pt, buffer.npz, log.csv."""
     reg = _registry()
-    reg.module_set(set_name)
+    ms = reg.module_set(set_name) if set_name else None
     cls = reg.get_class("heuristics", heuristic)
-    if not hasattr(cls, "train"):
+    from .interfaces import Trainable
+    if not isinstance(cls, Trainable):
         raise UsageFailure(f"heuristic {heuristic} is not trainable")
-    summary = cls.train(module_set=set_name, out=out, episodes=episodes, minutes=minutes, resume=resume, seed=seed,
-                        **_parse_options(options, "training"))
+    extra = {k: v for k, v in (("init", init), ("ray", ray_address)) if v}
+    summary = cls.train(module_set=ms, out=out, episodes=episodes, minutes=minutes, resume=resume, seed=seed,
+                        **extra, **_parse_options(options, "training"))
     best = summary["best_validation"]
     click.echo(f"trained {summary['episodes']} episodes in {summary['wall_seconds'] / 60:.1f} min; best validation "
                f"{best['found']}/{best['of']} sets solved, {best['evaluations_to_first']:.1f} evaluations to first "
@@ -407,11 +537,14 @@ def bench(set_names, methods, sets_dir, generate, n_targets, budget, max_evaluat
 @click.option("--out", type=click.Path(dir_okay=False), required=True, help="catalogue file to write (.json/.yaml)")
 @click.option("--description", default="", help="one-line description of the set")
 @click.option("--n-max", type=int, help="most modules in an arrangement (default 16, more if a file's arm is longer)")
+@click.option("--overwrite", is_flag=True, help="replace OUT if it exists")
 @friendly
-def sets_from_hrdf(files, name, out, description, n_max):
+def sets_from_hrdf(files, name, out, description, n_max, overwrite):
     """A module set from the HEBI parts of HRDF files (a kit inventory); each distinct element becomes a module."""
     from .hrdf import import_hrdf
+    from .results import check_output_file
     imp = import_hrdf(files, name, description, n_max)
+    check_output_file(Path(out), overwrite)
     imp.module_set.save(Path(out))
     ms = imp.module_set
     click.echo(f"wrote {out}: module set {ms.name}, {len(ms)} modules: {', '.join(ms.names)}")
@@ -428,17 +561,25 @@ def sets_from_hrdf(files, name, out, description, n_max):
 @click.option("--out", type=click.Path(dir_okay=False), required=True, help="catalogue file to write (.json/.yaml)")
 @click.option("--description", default="", help="one-line description of the set")
 @click.option("--n-max", type=int, default=16, show_default=True, help="most modules in an arrangement")
-@click.option("--skip-unsupported", is_flag=True, help="leave out unsupported modules (listed) instead of failing")
+@click.option("--strict", is_flag=True, help="refuse the database if any module is unsupported (default: leave "
+              "those out, each named with why)")
+@click.option("--skip-unsupported", is_flag=True, hidden=True, help="the default; kept for older scripts")
+@click.option("--overwrite", is_flag=True, help="replace OUT if it exists")
 @friendly
-def sets_from_timor(modules_json, name, out, description, n_max, skip_unsupported):
-    """A module set from the serial modules of a Timor / CoBRA module database (modules.json)."""
+def sets_from_timor(modules_json, name, out, description, n_max, strict, skip_unsupported, overwrite):
+    """A module set from the serial modules of a Timor / CoBRA module database (modules.json); modules that cannot be
+    kept are left out and named, each with why."""
+    from .results import check_output_file
     from .timor import import_timor
-    imp = import_timor(modules_json, name, description, n_max, skip_unsupported)
+    imp = import_timor(modules_json, name, description, n_max, skip_unsupported=not strict)
+    check_output_file(Path(out), overwrite)
     imp.module_set.save(Path(out))
     ms = imp.module_set
     click.echo(f"wrote {out}: module set {ms.name}, {len(ms)} modules: {', '.join(ms.names)}")
     for why in imp.skipped:
-        click.echo(f"  skipped: {why}")
+        click.echo(f"  left out: {why}")
+    for note in imp.notes:
+        click.echo(f"  {note}")
 
 
 @main.group("export")
@@ -450,12 +591,14 @@ def export_group():
 @click.argument("result_dir", type=click.Path(file_okay=False))
 @click.option("--out", type=click.Path(dir_okay=False), required=True, help="HRDF file to write")
 @click.option("--set", "set_source", help="module set name or catalogue file (default: the result's module_set)")
+@click.option("--overwrite", is_flag=True, help="replace OUT if it exists")
 @friendly
-def export_hrdf_command(result_dir, out, set_source):
+def export_hrdf_command(result_dir, out, set_source, overwrite):
     """The arm of RESULT_DIR/result.json as an HRDF file for HEBI's tools (HEBI X-series modules only)."""
     from .arrangement import Arrangement
+    from .files import atomic_write
     from .hrdf import export_hrdf
-    from .moduleset import ModuleSet
+    from .results import check_output_file
     path = Path(result_dir) / "result.json"
     try:
         result = json.loads(path.read_text())
@@ -466,12 +609,15 @@ def export_hrdf_command(result_dir, out, set_source):
     if not isinstance(result, dict) or "arrangement" not in result or "module_set" not in result:
         raise UsageFailure(f"{path}: needs 'module_set' and 'arrangement' (a modsyn search or evaluate result)")
     reg = _registry()
-    if set_source and Path(set_source).is_file():
-        ms = ModuleSet.load(set_source, resolve=reg.module_set)
+    if set_source:
+        ms = reg.module_set(set_source)
+    elif isinstance(result.get("module_set_file"), str):  # the result of a search with a catalogue file
+        ms = reg.module_set(Path(result["module_set_file"]))
     else:
-        ms = reg.module_set(set_source or result["module_set"])
+        ms = reg.module_set(result["module_set"])
     arrangement = Arrangement.from_names(ms, result["arrangement"])
-    Path(out).write_text(export_hrdf(arrangement))
+    check_output_file(Path(out), overwrite)
+    atomic_write(Path(out), export_hrdf(arrangement))
     click.echo(f"wrote {out}: {arrangement} ({arrangement.n_joints} actuators, {arrangement.mass:.4f} kg)")
 
 

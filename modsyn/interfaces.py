@@ -35,6 +35,10 @@ class OptionError(ValueError):
     """A plugin option refused; the message names the plugin and the option."""
 
 
+class UnknownOption(OptionError, LookupError):
+    """An option the plugin does not declare."""
+
+
 # -- options ---------------------------------------------------------------------------------------------------------
 TYPE_NAMES = {int: "an integer", float: "a number", bool: "true or false", str: "a string", list: "a list",
               dict: "a mapping"}
@@ -166,7 +170,7 @@ def resolve_options(cls, given: Mapping[str, Any], text: bool = False, what: str
     what = what or f"{getattr(cls, 'name', cls.__name__)}"
     unknown = sorted(set(given) - set(table))
     if unknown:
-        raise OptionError(f"{what}: unknown option(s) {', '.join(unknown)}; options: {', '.join(table) or 'none'}")
+        raise UnknownOption(f"{what}: unknown option(s) {', '.join(unknown)}; options: {', '.join(table) or 'none'}")
     out = {}
     for k, opt in table.items():
         field = f"{what}: option {k}"

@@ -18,7 +18,7 @@ import pluggy
 
 from . import hookspecs
 from .files import load_data_file
-from .interfaces import PROTOCOLS, OptionError, missing_members, options_of, resolve_options
+from .interfaces import PROTOCOLS, missing_members, options_of, resolve_options
 from .moduleset import CatalogueError, ModuleSet
 
 GROUPS = {"module_sets": "module set", "evaluators": "evaluator", "heuristics": "heuristic", "searchers": "searcher"}
@@ -41,6 +41,10 @@ class PluginInfo:
     package: str
     version: str
     options: dict
+
+
+def _who(origin: tuple) -> str:
+    return " ".join(p for p in origin if p)
 
 
 def is_catalogue_path(name_or_path) -> bool:
@@ -69,8 +73,10 @@ class Registry:
             self._load_classes(group)
 
     def _package(self, plugin) -> str:
-        pkg, ver = self._origin.get(id(plugin), ("?", "?"))
-        return f"{pkg} {ver}"
+        if id(plugin) in self._origin:
+            return " ".join(self._origin[id(plugin)])
+        # registered in code, not by an installed distribution: its module or class names it
+        return f"(not installed) {getattr(plugin, '__name__', None) or type(plugin).__qualname__}"
 
     def _hook_items(self, group: str):
         """(hookimpl, items) of every plugin's hook of the group; a hook that raises is a broken package."""
@@ -126,7 +132,8 @@ class Registry:
             return self._sets
         offers: dict[str, list[tuple]] = {}  # name -> [(data or ModuleSet, origin, source)]
         for impl, items in self._hook_items("module_sets"):
-            origin = self._origin.get(id(impl.plugin), ("?", "?"))
+            origin = tuple(self._package(impl.plugin).rsplit(" ", 1)) if id(impl.plugin) in self._origin else \
+                (self._package(impl.plugin), "")
             for item in items:
                 if isinstance(item, ModuleSet):
                     offers.setdefault(item.name, []).append((item, origin, "python"))
@@ -135,18 +142,18 @@ class Registry:
                     try:
                         data = load_data_file(path)
                     except ValueError as e:
-                        self._broken_sets[path.stem] = CatalogueError("", "", f"{e} (package {' '.join(origin)})")
+                        self._broken_sets[path.stem] = CatalogueError("", "", f"{e} (package {_who(origin)})")
                         continue
                     name = data.get("name") if isinstance(data.get("name"), str) else path.stem
                     offers.setdefault(name, []).append((data, origin, str(path)))
                 else:
-                    self._problems.append(f"package {' '.join(origin)}: modsyn_module_sets() returned {item!r}, "
+                    self._problems.append(f"package {_who(origin)}: modsyn_module_sets() returned {item!r}, "
                                           f"neither a ModuleSet nor a catalogue file path")
         pending: dict[str, tuple] = {}
         sets: dict[str, ModuleSet] = {}
         for name, found in offers.items():
             if len(found) > 1:
-                who = " and ".join(f"{' '.join(o)} ({src})" for _, o, src in found)
+                who = " and ".join(f"{_who(o)} ({src})" for _, o, src in found)
                 self._broken_sets[name] = PluginError(f"module set {name!r} is defined by two packages: {who}; "
                                                       f"uninstall or rename one")
             elif isinstance(found[0][0], ModuleSet):
@@ -169,7 +176,7 @@ class Registry:
                 ms = ModuleSet.from_dict(data, resolve=lambda n: resolve(n, stack + (name,)), source=source)
             except (CatalogueError, PluginError) as e:
                 if not stack:  # a parent's failure is recorded under the parent's own name
-                    self._broken_sets[name] = CatalogueError("", "", f"{e} (package {' '.join(origin)})")
+                    self._broken_sets[name] = CatalogueError("", "", f"{e} (package {_who(origin)})")
                 raise
             sets[name] = ms
             self._set_sources[name] = origin + (source,)
@@ -179,7 +186,7 @@ class Registry:
             try:
                 resolve(name)
             except (CatalogueError, PluginError) as e:
-                self._broken_sets.setdefault(name, CatalogueError("", "", f"{e} (package {' '.join(pending[name][1])})"))
+                self._broken_sets.setdefault(name, CatalogueError("", "", f"{e} (package {_who(pending[name][1])})"))
         self._sets = dict(sorted(sets.items()))
         return self._sets
 
@@ -225,6 +232,10 @@ class Registry:
             self._file_sets[key] = ms
         return ms
 
+    def file_of(self, module_set: ModuleSet) -> str | None:
+        """The catalogue file a set was loaded from by `module_set(path)` (absolute), or None."""
+        return next((key[0] for key, ms in self._file_sets.items() if ms is module_set), None)
+
     def module_set_source(self, name: str) -> tuple[str, str, str]:
         """(package, version, file or 'python') of an installed set."""
         self._load_sets()
@@ -247,11 +258,7 @@ class Registry:
     def options(self, group: str, name: str, given: dict, text: bool = False) -> dict:
         """The validated keyword arguments of a plugin (defaults filled); `text`: string values come from the
         command line and are parsed by each option's type. Unknown options are refused by name."""
-        cls = self.get_class(group, name)
-        try:
-            return resolve_options(cls, given, text, what=f"{GROUPS[group]} {name}")
-        except OptionError as e:
-            raise PluginError(str(e)) from None
+        return resolve_options(self.get_class(group, name), given, text, what=f"{GROUPS[group]} {name}")
 
     def create(self, group: str, name: str, **options):
         cls = self.get_class(group, name)

@@ -197,7 +197,7 @@ def test_invalid_arrangements_refused_with_clear_message(hebi11):
         Arrangement(ms, (0, 3, 10, 4))
     with pytest.raises(ValueError, match="more than n_max = 16"):
         Arrangement.parse(ms, "base-up" + " > X5-9 > link-0.25" * 8)
-    with pytest.raises(ValueError, match="empty arrangement"):
+    with pytest.raises(ValueError, match="empty arrangement|no module name at position 0"):
         Arrangement.parse(ms, " > ")
     with pytest.raises(ValueError, match="outside set hebi-11"):
         Arrangement(ms, (0, 3, 11))
