@@ -337,3 +337,51 @@ def test_ten_thousand_targets_search_honours_its_time_limit(reg, hebi11):
     answer = result.answer
     assert answer is not None and not answer.complete and len(answer.targets) == 10_000
     assert sum(t.failure == "time" for t in answer.targets) > 0
+
+
+# -- the loader and writer themselves ------------------------------------------------------------------------------------
+def test_atomic_write_never_leaves_half_a_file(tmp_path, monkeypatch):
+    import os
+
+    from modsyn.files import atomic_write
+    target = tmp_path / "result.json"
+    atomic_write(target, '{"old": true}\n')
+
+    def crash(fd):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(os, "fsync", crash)
+    with pytest.raises(OSError):
+        atomic_write(target, '{"new": true}\n' * 1000)
+    assert target.read_text() == '{"old": true}\n'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["result.json"]  # no temporary file left behind
+
+
+def test_written_files_are_strict(tmp_path):
+    from modsyn.files import save_data_file
+    with pytest.raises(ValueError):  # JSON has no NaN: a result is never written with one
+        save_data_file({"cost": float("nan")}, tmp_path / "r.json")
+    assert not (tmp_path / "r.json").exists()
+    # words YAML 1.1 readers would re-type are quoted, so any YAML tool reads the file the same
+    words = {"name": "yes", "a": "on", "b": "2001-12-14", "c": "1e5", "d": "010", "e": "true", "f": "null"}
+    save_data_file(words, tmp_path / "w.yaml")
+    import yaml
+    assert yaml.safe_load((tmp_path / "w.yaml").read_text()) == words
+    assert load_data_file(tmp_path / "w.yaml") == words
+
+
+def test_loader_refuses_what_is_not_plain_data(tmp_path):
+    cases = {
+        "k.yaml": ("1: 2\n", "keys must be strings"),
+        "m.yaml": ("--- {a: 1}\n--- {b: 2}\n", "more than one YAML document"),
+        "s.yaml": ("a: !!set {x, y}\n", "not allowed"),
+        "t.json": ("[1, 2]", "top level must be a mapping"),
+        "n.json": ('{"a": {"b": [1, {"c": 1, "c": 2}]}}', "twice"),
+    }
+    for name, (text, why) in cases.items():
+        p = task_text(tmp_path, name, text)
+        with pytest.raises(DataFileError, match=why) as e:
+            load_data_file(p)
+        assert str(e.value).startswith(str(p))
+    with pytest.raises(DataFileError) as e:
+        load_data_file(task_text(tmp_path, "n2.json", '{"a": {"b": [1, {"c": 1, "c": 2}]}}'))
+    assert e.value.field == "a.b[1].c"
