@@ -167,7 +167,8 @@ def _yaml_classes():
     # project writes reads the same in any YAML tool.
     both = {ch: resolvers.get(ch, []) + yaml.SafeDumper.yaml_implicit_resolvers.get(ch, [])
             for ch in set(resolvers) | set(yaml.SafeDumper.yaml_implicit_resolvers)}
-    dumper = type("StrictYamlDumper", (yaml.SafeDumper,), {"yaml_implicit_resolvers": both})
+    dumper_base = yaml.CSafeDumper if yaml.__with_libyaml__ else yaml.SafeDumper  # the same text, twice as fast
+    dumper = type("StrictYamlDumper", (dumper_base,), {"yaml_implicit_resolvers": both})
     return loader, dumper
 
 
