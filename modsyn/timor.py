@@ -17,9 +17,14 @@ and `ID-distal` (kind link: the distal body, from the joint frame to the output 
 connector type only they use, so that the second always follows the first. Links, bases and end-effectors map one to
 one. Connector compatibility becomes modsyn's connector types. Revolute joints without finite limits get a 2 pi range.
 
-Refused, naming the module and the part: collision meshes, modules with other than two connectors, more than one
-joint or body - joint - body structures other than proximal -> distal, non-revolute or passive joints, modules whose
-input cannot be told from their output.
+A collision mesh whose file exists (relative to the database file) is loaded through coal and kept as its bounding box
+in the body frame, which contains it (modsyn's module shapes are primitives; stated in `TimorImport.notes`).
+
+Refused, naming the module and the part: collision meshes whose file is absent, modules with other than two
+connectors, more than one joint or body - joint - body structures other than proximal -> distal, non-revolute (e.g.
+prismatic) or passive joints, modules whose input cannot be told from their output. With `skip_unsupported`
+(`modsyn sets from-timor`'s default) the rest is kept and each module left out is named with why; without it the
+first refusal refuses the database.
 """
 from __future__ import annotations
 
@@ -49,6 +54,7 @@ class TimorImportError(ValueError):
 class TimorImport:
     module_set: ModuleSet
     skipped: tuple[str, ...]   # why each skipped module was refused (with skip_unsupported)
+    notes: tuple[str, ...] = ()  # conversions that are not one to one (meshes kept as their bounding boxes)
 
 
 def load_timor_modules(path: str | Path) -> list[dict]:
@@ -121,7 +127,7 @@ class _Connector:
 class _Body:
     """One Timor body, its inertia and shapes expressible in any frame that holds it."""
 
-    def __init__(self, d: dict, module: str):
+    def __init__(self, d: dict, module: str, base_dir: Path | None = None, notes: list | None = None):
         if not isinstance(d, dict) or "ID" not in d:
             raise TimorImportError(f"module {module}: every body needs an ID")
         self.where = f"module {module}: body {d['ID']}"
@@ -140,6 +146,7 @@ class _Body:
         if not np.allclose(self.inertia, self.inertia.T, atol=1e-12):
             raise TimorImportError(f"{self.where}: inertia is not symmetric")
         self.connectors = [self._connector(c) for c in _list(d.get("connectors"))]
+        self.base_dir, self.notes = base_dir, notes if notes is not None else []
         self.shapes = [self._shape(g, k) for k, g in enumerate(_list(d.get("collision")))]
 
     def _connector(self, c: dict) -> _Connector:
@@ -166,9 +173,7 @@ class _Body:
             elif t == "sphere":
                 dims = (float(p["r"]),)
             elif t == "mesh":
-                raise TimorImportError(f"{where}: collision meshes are not supported (file "
-                                       f"{p.get('file', '?')}); modsyn's collision shapes are boxes, cylinders, "
-                                       "capsules and spheres")
+                return self._mesh_box(p, pose, where)
             else:
                 raise TimorImportError(f"{where}: geometry type {t!r} is not supported (box, cylinder, sphere)")
         except (KeyError, TypeError, ValueError) as e:
@@ -178,6 +183,26 @@ class _Body:
         if min(dims) <= 0:
             raise TimorImportError(f"{where}: dimensions must be positive, got {dims}")
         return t, dims, pose
+
+    def _mesh_box(self, p: dict, pose: np.ndarray, where: str):
+        """A mesh whose file exists, through coal: its bounding box in the mesh frame, placed by `pose`."""
+        f = str(p.get("file", ""))
+        path = (self.base_dir / f) if self.base_dir is not None else Path(f)
+        if not f or not path.is_file():
+            raise TimorImportError(f"{where}: collision mesh {f or '(no file)'} not found"
+                                   + (f" (looked for {path})" if f else ""))
+        import coal
+        scale = np.broadcast_to(np.asarray(p.get("scale", 1.0), dtype=float), (3,)).copy()
+        try:
+            V = np.asarray(coal.MeshLoader().load(str(path), scale).vertices())
+        except (ValueError, RuntimeError) as e:
+            raise TimorImportError(f"{where}: collision mesh {f} cannot be read ({str(e).splitlines()[-1]})") from None
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        centre = np.eye(4)
+        centre[:3, 3] = (lo + hi) / 2
+        dims = tuple(float(v) for v in hi - lo)
+        self.notes.append(f"{where}: collision mesh {f} kept as its bounding box {[round(v, 4) for v in dims]} m")
+        return "box", dims, pose @ centre
 
     def placed(self, T: np.ndarray):
         """(mass, com, inertia 6-vector, shapes) of the body whose frame is at T in the module frame."""
@@ -213,7 +238,7 @@ def _joint(d: dict, where: str) -> Joint:
     return Joint(lo, hi, torque, velocity if velocity > 0 else math.inf)
 
 
-def timor_modules(d: dict) -> list[Module]:
+def timor_modules(d: dict, base_dir: Path | None = None, notes: list | None = None) -> list[Module]:
     """The modsyn module(s) of one Timor module (two for a joint module, see the module docstring)."""
     header = d.get("header", {}) if isinstance(d, dict) else {}
     mid = header.get("ID")
@@ -226,7 +251,7 @@ def timor_modules(d: dict) -> list[Module]:
     if unknown:
         raise TimorImportError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
     title = str(header.get("name", mid))
-    bodies = [_Body(b, mid) for b in _list(d.get("bodies"))]
+    bodies = [_Body(b, mid, base_dir, notes) for b in _list(d.get("bodies"))]
     joints = _list(d.get("joints"))
     by_id = {b.id: b for b in bodies}
     if len(by_id) != len(bodies):
@@ -293,23 +318,26 @@ def import_timor(source: str | Path | list, name: str, description: str = "", n_
                  skip_unsupported: bool = False) -> TimorImport:
     """A catalogue from a Timor module database (a modules.json path or its module list)."""
     data = load_timor_modules(source) if isinstance(source, (str, Path)) else list(source)
-    modules, skipped = [], []
+    base_dir = Path(source).parent if isinstance(source, (str, Path)) else None
+    modules, skipped, notes = [], [], []
     for d in data:
+        mine = []
         try:
-            modules.extend(timor_modules(d))
+            modules.extend(timor_modules(d, base_dir, mine))
+            notes.extend(mine)
         except TimorImportError as e:
             if not skip_unsupported:
                 raise
             skipped.append(str(e))
     if not modules:
-        raise TimorImportError("no supported module in the database")
+        raise TimorImportError("no supported module in the database" + (f" ({'; '.join(skipped)})" if skipped else ""))
     label = (Path(source).parent.name or Path(source).stem) if isinstance(source, (str, Path)) else "(in memory)"
     try:
         ms = ModuleSet(name, modules, n_max, description or f"Timor module database {label} ({len(data)} modules)",
                        checks=hardware_checks(modules))
     except ValueError as e:
         raise TimorImportError(str(e)) from None
-    return TimorImport(ms, tuple(skipped))
+    return TimorImport(ms, tuple(skipped), tuple(notes))
 
 
 def module_set_from_timor(source, name: str, description: str = "", n_max: int = N_MAX,

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from modsyn import Arrangement, ModuleSet, Robot
+from modsyn import Arrangement, ModuleSet, Robot, Task
 from modsyn.chain import Chain
 from modsyn.cli import main
 from modsyn.timor import TimorImportError, import_timor, load_timor_modules
@@ -145,7 +145,7 @@ def _refused(data, module_id, edit):
 @pytest.mark.parametrize("module_id, edit, message", [
     ("elbow", lambda m: m["bodies"][0]["collision"].append(
         {"type": "mesh", "parameters": {"file": "elbow.stl"}, "pose": np.eye(4).tolist()}),
-     "module elbow: body elbow_body: collision 2 \\(mesh\\): collision meshes are not supported"),
+     "module elbow: body elbow_body: collision 2 \\(mesh\\): collision mesh elbow.stl not found"),
     ("tube_300", lambda m: m["bodies"][0]["connectors"].append(
         {"ID": "tube_side", "pose": np.eye(4).tolist(), "gender": "m", "type": "flange", "size": [0.08]}),
      "module tube_300: has 3 connector\\(s\\) \\(tube_in, tube_out, tube_side\\)"),
@@ -178,5 +178,100 @@ def test_cli_from_timor(tmp_path):
     data = json.loads(FIXTURE.read_text())
     data["modules"][1]["joints"][0]["type"] = "prismatic"
     bad.write_text(json.dumps(data))
-    r = CliRunner().invoke(main, ["sets", "from-timor", str(bad), "--name", "x", "--out", str(tmp_path / "x.json")])
+    r = CliRunner().invoke(main, ["sets", "from-timor", str(bad), "--name", "x", "--out", str(tmp_path / "x.json"),
+                                  "--strict"])
     assert r.exit_code == 2 and "J_roll" in r.output and "prismatic" in r.output
+    # by default the rest is kept, and the module left out is named with why
+    r = CliRunner().invoke(main, ["sets", "from-timor", str(bad), "--name", "x", "--out", str(tmp_path / "x.json")])
+    assert r.exit_code == 0, r.output
+    assert "left out: module J_roll: joint roll is prismatic" in r.output
+    kept = ModuleSet.load(tmp_path / "x.json")
+    assert "J_roll" not in kept.names and "J_roll-distal" not in kept.names and "J_pitch" in kept.names
+
+
+def _cube_stl(path: Path, lo, hi):
+    """An ASCII STL of the box [lo, hi] (12 triangles)."""
+    V = [(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6), (0, 2, 6),
+             (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    out = ["solid cube"]
+    for f in faces:
+        out += [" facet normal 0 0 0", "  outer loop", *(f"   vertex {V[k][0]} {V[k][1]} {V[k][2]}" for k in f),
+                "  endloop", " endfacet"]
+    path.write_text("\n".join(out + ["endsolid cube"]) + "\n")
+
+
+def test_a_collision_mesh_whose_file_exists_is_kept_as_its_bounding_box(tmp_path):
+    data = json.loads(FIXTURE.read_text())
+    tube = next(m for m in data["modules"] if m["header"]["ID"] == "tube_300")
+    # replace the tube's cylinder (radius 0.03, 0.3 long, centred on the body origin, which is 0.15 above the input
+    # connector) by a mesh of a 60 x 60 x 300 mm box with its corner at the mesh origin, scale 0.001, placed at
+    # (-0.03, -0.03, -0.15): the box then has the cylinder's centre
+    (tmp_path / "meshes").mkdir()
+    _cube_stl(tmp_path / "meshes" / "tube.stl", (0, 0, 0), (60, 60, 300))
+    pose = np.eye(4)
+    pose[:3, 3] = (-0.03, -0.03, -0.15)
+    tube["bodies"][0]["collision"] = [{"type": "mesh", "parameters": {"file": "meshes/tube.stl", "scale": 0.001},
+                                       "pose": pose.tolist()}]
+    path = tmp_path / "modules.json"
+    path.write_text(json.dumps(data))
+    imp = import_timor(path, "meshed")
+    (shape,) = imp.module_set["tube_300"].shapes
+    assert shape.type == "box" and shape.dims == pytest.approx((0.06, 0.06, 0.3))
+    # the cylinder it replaces sat at z 0.15 in the module's input frame (test_masses_inertias_and_shapes_are_placed)
+    assert shape.origin.xyz == pytest.approx((0, 0, 0.15))
+    assert any("module tube_300" in n and "meshes/tube.stl" in n and "bounding box" in n for n in imp.notes)
+    (tmp_path / "meshes" / "tube.stl").unlink()
+    with pytest.raises(TimorImportError, match="module tube_300: body tube_body: collision 0 \\(mesh\\): collision "
+                                               "mesh meshes/tube.stl not found"):
+        import_timor(path, "meshed")
+
+
+TIMOR_SAMPLE = Path(__file__).parent / "fixtures" / "timor_geometric_primitive_modules.json"
+
+
+def test_timor_sample_database_imports_what_can_be_kept():
+    """Timor's own sample database: J1 (prismatic) is left out by name, every other module is kept."""
+    imp = import_timor(TIMOR_SAMPLE, "geo", skip_unsupported=True)
+    assert imp.skipped == ("module J1: joint Prismatic is prismatic: only revolute joints are supported",)
+    raw = {m["header"]["ID"] for m in load_timor_modules(TIMOR_SAMPLE)}
+    assert raw - {"J1"} == {n for n in imp.module_set.names if not n.endswith("-distal")}
+    assert imp.module_set.successors("J2") == ("J2-distal",)
+    with pytest.raises(TimorImportError, match="module J1: joint Prismatic is prismatic"):
+        import_timor(TIMOR_SAMPLE, "geo")
+
+
+def test_search_designs_a_verified_robot_from_the_timor_sample(tmp_path):
+    """End to end: `modsyn sets from-timor` on Timor's sample database, a task made by FK of an arm of it,
+    `modsyn search --set PATH` with a small evaluation budget, and the robot re-checked from its URDF with pinocchio
+    and coal (pose errors, joint limits, self-collision, gravity torques against the file's peak torques)."""
+    from conftest import UrdfCheck
+    catalogue = tmp_path / "geo.json"
+    r = CliRunner().invoke(main, ["sets", "from-timor", str(TIMOR_SAMPLE), "--name", "geo", "--out", str(catalogue)])
+    assert r.exit_code == 0 and "left out: module J1" in r.output, r.output
+    ms = ModuleSet.load(catalogue)
+    known = Robot(Arrangement.parse(ms, "base > J2 > J2-distal > l_30 > J2 > J2-distal > l_30 > eef"))
+    checker, rng, targets = known.collision_checker(), np.random.default_rng(0), []
+    while len(targets) < 2:
+        q = rng.uniform(known.chain.lower, known.chain.upper)
+        if not checker.collides(q):
+            T = known.fk(q)
+            targets.append({"position": T[:3, 3].tolist(), "axis": T[:3, 2].tolist()})
+    task_file = tmp_path / "task.json"
+    task_file.write_text(json.dumps({"name": "timor-e2e", "targets": targets}))
+    out = tmp_path / "result"
+    r = CliRunner().invoke(main, ["search", str(task_file), "--set", str(catalogue), "--searcher", "genetic",
+                                  "--heuristic", "none", "--max-evaluations", "400", "--seed", "0", "--no-pictures",
+                                  "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    result = json.loads((out / "result.json").read_text())
+    assert result["feasible"] and result["evaluators"] == ["casadi-ik", "torque"]
+    task = Task.load(task_file)
+    check = UrdfCheck(out / "robot.urdf")
+    peak = [ms[n].joint.peak_torque for n in result["arrangement"] if ms[n].joint is not None]
+    for t, res in zip(task.targets, result["targets"]):
+        q = np.array(res["joint_angles"])
+        ep, ea = check.errors(q, t)
+        assert res["reached"] and ep <= task.eps_p and ea <= task.eps_n
+        assert check.within_limits(q) and check.collisions(q) == []
+        assert np.all(np.abs(check.gravity(q)) <= peak)
