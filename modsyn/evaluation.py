@@ -101,7 +101,8 @@ class EvaluatorStack:
     def evaluate(self, arrangement: Arrangement | Robot, task: Task, deadline: float | None = None) -> Evaluation:
         """Run the stack; `deadline` (a time.perf_counter() value) bounds it, see the module docstring."""
         t0 = time.perf_counter()
-        robot = arrangement if isinstance(arrangement, Robot) else Robot(arrangement)
+        # every evaluator sees the robot standing at the task's base pose
+        robot = (arrangement if isinstance(arrangement, Robot) else Robot(arrangement)).for_task(task)
         result = None
         for ev in self.evaluators:
             if result is not None and _past(deadline):
@@ -117,7 +118,7 @@ class EvaluatorStack:
     def evaluate_many(self, pairs, deadline: float | None = None) -> list[Evaluation]:
         """Evaluate (arrangement or robot, task) pairs; the first evaluator batches them where it can."""
         t0 = time.perf_counter()
-        pairs = [(a if isinstance(a, Robot) else Robot(a), t) for a, t in pairs]
+        pairs = [((a if isinstance(a, Robot) else Robot(a)).for_task(t), t) for a, t in pairs]
         first, rest = self.evaluators[0], self.evaluators[1:]
         if isinstance(first, BatchEvaluator):
             kw = {"deadline": deadline} if deadline is not None and _takes_deadline(first.evaluate_many) else {}
