@@ -23,6 +23,7 @@ from modsyn import casadi_chain as cc
 from modsyn.evaluation import Evaluation, TargetResult
 from modsyn.hookspecs import hookimpl
 from modsyn.interfaces import Configurable, Option, at_least, between
+from modsyn.taskfile import MAX_SOLVES
 
 BOX_BUCKETS = (0, 4, 8, 16, 32)  # compiled variants of the collision-aware step, by obstacle count
 CHUNK_COLUMNS = 1024  # restarts solved per batched call at most: bounds memory and the time between clock checks
@@ -87,6 +88,9 @@ class CasadiIK(Configurable):
         for k, (robot, task) in enumerate(pairs):
             chain, n = robot.chain, robot.n_joints
             R = task.restarts if self.restarts is None else self.restarts
+            if R * len(task.targets) > MAX_SOLVES:  # the restarts of one robot are drawn at once: bound their memory
+                raise ValueError(f"casadi-ik: {len(task.targets)} targets x {R} restarts is more than {MAX_SOLVES:,} "
+                                 "IK problems per robot (lower the restarts option)")
             targets = cc.target_rows(task.targets, self._w_rot(task))
             Ps.append(cc.problem_params(chain.fixed, chain.lower, chain.upper, targets, jm, w_axis=self._w_axis(task)))
             # seeded by module names, so a robot gets the same restarts whichever catalogue it comes from

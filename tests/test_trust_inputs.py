@@ -385,3 +385,10 @@ def test_loader_refuses_what_is_not_plain_data(tmp_path):
     with pytest.raises(DataFileError) as e:
         load_data_file(task_text(tmp_path, "n2.json", '{"a": {"b": [1, {"c": 1, "c": 2}]}}'))
     assert e.value.field == "a.b[1].c"
+
+
+def test_restarts_option_cannot_exceed_the_ik_problem_bound(reg, hebi11):
+    task = _many_targets(1001)  # 1001 x 1000 restarts: just over the 1,000,000 problems a robot may pose
+    ik = reg.evaluator("casadi-ik", restarts=1000)
+    with pytest.raises(ValueError, match="1001 targets x 1000 restarts is more than 1,000,000"):
+        EvaluatorStack([ik]).evaluate(Arrangement.parse(hebi11, "base-up > X5-9 > tool"), task)
