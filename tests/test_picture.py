@@ -24,6 +24,8 @@ from PIL import Image
 
 from modsyn import Arrangement, Robot, Target, Task
 from modsyn.evaluation import Evaluation, TargetResult
+from modsyn.obstacles import Cylinder, Sphere
+from modsyn.task import Box
 from modsyn.picture import robot_html, robot_png
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,6 +55,36 @@ def one_joint(hebi11):
     miss = np.linalg.norm(robot.fk(q_miss)[:3, 3] - task.targets[1].position)
     ev = Evaluation(a, [TargetResult(True, q_hit, 0.0, 0.0),
                         TargetResult(False, q_miss, float(miss), 1.0, failure="unreachable")], task.cost(a))
+    return ev, task
+
+
+def Rz(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def Rx(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0, 0], [0, c, -s], [0, s, c]])
+
+
+BASE = np.eye(4)
+BASE[:3, :3], BASE[:3, 3] = Rz(0.4), (0.2, -0.1, 0.05)
+
+
+@pytest.fixture(scope="module")
+def workcell(hebi11):
+    """A two-joint arm standing at a base pose, one full-pose target made by FK there and one position + axis
+    target, among a sphere, a tilted cylinder and a rotated box; the results made by hand."""
+    a = Arrangement.parse(hebi11, "base-up > X5-9 > link-0.25 > X5-9 > tool")
+    q1, q2 = np.array([0.3, -0.8]), np.array([-1.1, 0.6])
+    T1, T2 = BASE @ Robot(a).fk(q1), BASE @ Robot(a).fk(q2)
+    task = Task(targets=(Target(T1[:3, 3], orientation=T1[:3, :3]), Target(T2[:3, 3], T2[:3, 2])), name="workcell",
+                base=BASE, spheres=(Sphere([0.6, 0.4, 0.3], 0.12),),
+                cylinders=(Cylinder([-0.5, 0.3, 0.2], 0.08, 0.5, axis=[1.0, 0.0, 1.0]),),
+                boxes=(Box([0.1, -0.6, 0.1], [0.4, 0.1, 0.3], orientation=Rz(0.5) @ Rx(0.3)),))
+    ev = Evaluation(a, [TargetResult(True, q1, 0.0, 0.0, orientation_error=0.0),
+                        TargetResult(True, q2, 0.0, 0.0)], task.cost(a))
     return ev, task
 
 
@@ -241,6 +273,63 @@ def test_html_obstacles_are_the_task_boxes(shelf, tmp_path):
         assert area == pytest.approx(2 * (sx * sy + sy * sz + sz * sx), rel=1e-6)
 
 
+def placed(o: dict, key="vertices") -> np.ndarray:
+    P = np.array(o["pose"]).reshape(3, 4)
+    return np.array(o[key]) @ P[:, :3].T + P[:, 3]
+
+
+def test_workcell_scene_stands_at_the_base_and_shows_full_poses(workcell, tmp_path):
+    ev, task = workcell
+    sc = scene_of(robot_html(ev, task, tmp_path / "w.html"))
+    at_origin = Robot(ev.arrangement)
+    for c, r in zip(sc["configs"], ev.targets):
+        # the arm at the base is the arm at the origin moved rigidly by the base pose
+        np.testing.assert_allclose(np.array(c["tip"]), BASE @ at_origin.fk(r.joint_angles), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(sc["base"]["position"], BASE[:3, 3], atol=1e-12)
+    plain = scene_of(robot_html(ev, Task(targets=task.targets), tmp_path / "o.html"))
+    np.testing.assert_allclose(np.array(sc["base"]["pose"]).reshape(3, 4),
+                               (BASE @ np.vstack([np.array(plain["base"]["pose"]).reshape(3, 4), [0, 0, 0, 1]]))[:3],
+                               atol=1e-9)
+    full, axis_only = sc["targets"]
+    np.testing.assert_allclose(np.array(full["frame"]).T, task.targets[0].orientation, atol=1e-12)
+    assert axis_only["frame"] is None
+    assert full["angle_error_deg"] == 0.0
+    assert [o["type"] for o in sc["obstacles"]] == ["box", "sphere", "cylinder"]
+
+
+def test_workcell_obstacle_meshes_lie_on_their_shapes(workcell, tmp_path):
+    ev, task = workcell
+    sc = scene_of(robot_html(ev, task, tmp_path / "w.html"))
+    box, sphere, cylinder = sc["obstacles"]
+    b = task.boxes[0]
+    local = (placed(box) - b.center) @ (Rz(0.5) @ Rx(0.3))      # into the box's own axes, as the task gives them
+    assert np.all(np.abs(local) <= b.size / 2 + 1e-6)
+    np.testing.assert_allclose(np.abs(local).max(axis=0), b.size / 2, atol=1e-6)
+    assert np.allclose((np.abs(local) / (b.size / 2)).max(axis=1), 1.0, atol=1e-6)   # on the surface
+    d = np.linalg.norm(placed(sphere) - [0.6, 0.4, 0.3], axis=1)
+    np.testing.assert_allclose(d, 0.12, atol=1e-6)
+    axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)
+    for key, on_rims in (("vertices", False), ("edges", True)):
+        rel = placed(cylinder, key).reshape(-1, 3) - [-0.5, 0.3, 0.2]
+        along = rel @ axis
+        radial = np.linalg.norm(rel - np.outer(along, axis), axis=1)
+        assert np.all(np.abs(along) <= 0.25 + 1e-6) and np.all(radial <= 0.08 + 1e-6)
+        assert along.min() == pytest.approx(-0.25, abs=1e-6) and along.max() == pytest.approx(0.25, abs=1e-6)
+        if on_rims:
+            np.testing.assert_allclose(np.abs(along), 0.25, atol=1e-6)
+            np.testing.assert_allclose(radial, 0.08, atol=1e-6)
+    for o, inside in ((box, b.center), (sphere, [0.6, 0.4, 0.3]), (cylinder, [-0.5, 0.3, 0.2])):
+        P = np.array(o["pose"]).reshape(3, 4)
+        V = placed(o)
+        for f, n in zip(o["faces"], np.array(o["normals"]) @ P[:, :3].T):
+            assert n @ (V[f].mean(axis=0) - inside) > 0, f"{o['type']}: a normal points inwards"
+
+
+def test_png_of_the_workcell(workcell, tmp_path):
+    ev, task = workcell
+    assert_nonblank_png(robot_png(ev, task, tmp_path / "w.png"), min_colors=300)
+
+
 def test_title_cannot_break_out_of_the_page(one_joint, tmp_path):
     ev, task = one_joint
     title = '</script><script>alert(1)</script> & "x"'
@@ -306,13 +395,17 @@ def in_chromium(page: Path, fragment: str, shot: Path) -> tuple[dict | None, lis
     return (json.loads(html.unescape(m.group(1))) if m else None), console
 
 
-@pytest.mark.parametrize("fragment", ["", "#T2&view=top"])
-def test_html_renders_in_headless_chromium(shelf, tmp_path, fragment):
+def need_chromium():
     if CHROMIUM is None:
-        # .ci/run installs chromium and sets MODSYN_REQUIRE_BROWSER, so CI never skips this test by accident.
+        # .ci/run installs chromium and sets MODSYN_REQUIRE_BROWSER, so CI never skips these tests by accident.
         if os.environ.get("MODSYN_REQUIRE_BROWSER"):
             pytest.fail("MODSYN_REQUIRE_BROWSER is set but there is no chromium on the PATH")
         pytest.skip("chromium is not installed (.ci/run installs it)")
+
+
+@pytest.mark.parametrize("fragment", ["", "#T2&view=top"])
+def test_html_renders_in_headless_chromium(shelf, tmp_path, fragment):
+    need_chromium()
     ev, task = shelf
     qs = [r.joint_angles for r in ev.targets]
     page = robot_html(ev, task, tmp_path / "robot.html", paths=[[qs[0], qs[1]]])
@@ -324,13 +417,13 @@ def test_html_renders_in_headless_chromium(shelf, tmp_path, fragment):
     n, k = sc["n_joints"], len(sc["targets"])
     if fragment:
         # One arm (T2's), its n joint origins and every target marked; looking straight down.
-        assert drawn["selected"] == 1 and drawn["view"][0] == pytest.approx(-90) and drawn["view"][1] > 89.9
-        assert drawn["markers"] == n + k
+        assert drawn["selected"] == 1 and drawn["view"][0] == pytest.approx(-90) and drawn["view"][1] > 89.9, drawn
+        assert drawn["markers"] == n + k, drawn
     else:
         # Every target's arm with its joint origins, every target marked, every tool-axis arrow with its head.
-        assert drawn["selected"] == "all" and drawn["view"] == pytest.approx([-58, 24])
-        assert drawn["markers"] == k * n + k and drawn["arrowheads"] == k
-    assert drawn["polygons"] > 100 and drawn["segments"] > 50
+        assert drawn["selected"] == "all" and drawn["view"] == pytest.approx([-58, 24]), drawn
+        assert drawn["markers"] == k * n + k and drawn["arrowheads"] == k, drawn
+    assert drawn["polygons"] > 100 and drawn["segments"] > 50, drawn
     assert shot.exists(), "chromium wrote no screenshot"
     # Right of the information panel only the canvas draws: there the target markers appear in their own colours.
     im = assert_nonblank_png(shot, min_colors=100, box=(500, 0, 1200, 800))
@@ -338,3 +431,15 @@ def test_html_renders_in_headless_chromium(shelf, tmp_path, fragment):
     shown = [sc["targets"][1]] if fragment else sc["targets"]
     for t in shown:
         assert tuple(int(t["color"][i:i + 2], 16) for i in (1, 3, 5)) in seen, f"no {t['label']} marker drawn"
+
+
+def test_workcell_renders_in_headless_chromium(workcell, tmp_path):
+    """Spheres, a tilted cylinder, a rotated box, a base pose and a full-pose target's frame: drawn without a
+    complaint, every arm, joint and target marked."""
+    need_chromium()
+    ev, task = workcell
+    page = robot_html(ev, task, tmp_path / "w.html")
+    drawn, console = in_chromium(page, "", tmp_path / "shot.png")
+    assert console == [], "\n".join(console)
+    assert drawn is not None and drawn["markers"] == 2 * 2 + 2 and drawn["arrowheads"] == 2
+    assert_nonblank_png(tmp_path / "shot.png", min_colors=100, box=(500, 0, 1200, 800))

@@ -88,12 +88,20 @@ def box_mesh(size, step: float = SORT_STEP):
     return np.array(verts), faces
 
 
-def box_edges(size) -> np.ndarray:
-    """The 12 edges of a box centred on the origin, as (12, 2, 3) end points."""
-    h = 0.5 * np.asarray(size, dtype=float)
-    C = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
-    return np.array([(C[i], C[j]) for i in range(8) for j in range(i + 1, 8)
-                     if np.count_nonzero(C[i] != C[j]) == 1])
+def shape_edges(kind: str, dims, segments: int = 20) -> np.ndarray:
+    """Outline segments (n, 2, 3) that stay put whatever the view: a box's 12 edges, a cylinder's two rims. A sphere
+    has none (its outline is the silhouette, which depends on the view)."""
+    d = [float(v) for v in dims]
+    if kind == "box":
+        h = 0.5 * np.asarray(d)
+        C = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
+        return np.array([(C[i], C[j]) for i in range(8) for j in range(i + 1, 8)
+                         if np.count_nonzero(C[i] != C[j]) == 1])
+    if kind == "cylinder":
+        ang = np.linspace(0.0, 2 * math.pi, segments + 1)
+        ring = np.stack([d[0] * np.cos(ang), d[0] * np.sin(ang)], axis=1)
+        return np.array([[(*ring[i], z), (*ring[i + 1], z)] for z in (-d[1] / 2, d[1] / 2) for i in range(segments)])
+    return np.zeros((0, 2, 3))
 
 
 def shape_mesh(kind: str, dims, segments: int = 20):

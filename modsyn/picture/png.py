@@ -21,7 +21,7 @@ def _summary(sc: dict) -> str:
 def _target_line(t: dict) -> str:
     state = "reached" if t["reached"] else f"NOT reached ({t['failure']})"
     pen = f", penetration {1000 * t['penetration']:.1f} mm" if t["penetration"] > 0 else ""
-    return (f"{t['label']} {state}, error {1000 * t['position_error']:.1f} mm / {t['axis_error_deg']:.1f}\u00b0"
+    return (f"{t['label']} {state}, error {1000 * t['position_error']:.1f} mm / {t['angle_error_deg']:.1f}\u00b0"
             + pen)
 
 
@@ -179,6 +179,11 @@ def robot_png(evaluation, task, path, title=None) -> Path:
         for t in sc["targets"]:
             p, nv = np.array(t["position"]), np.array(t["axis"])
             ax.quiver(*p, *(nv * arrow), color=t["color"], lw=1.8, arrow_length_ratio=0.3, zorder=6)
+            if t["frame"]:
+                # A full pose: its x and y axes too, red and green like the world triad (the tool axis is z).
+                for a, col in zip(t["frame"][:2], ("#d62728", "#2ca02c")):
+                    e = p + 0.7 * arrow * np.array(a)
+                    ax.plot(*np.stack([p, e]).T, color=col, lw=1.6, zorder=6)
             ax.scatter(*p, s=42, color=t["color"], edgecolors="black", linewidths=0.8, depthshade=False, zorder=7,
                        marker="o" if t["reached"] else "X")
             ax.text(*(p + np.array([0.03, 0.03, 0.04]) * half), t["label"], fontsize=9, fontweight="bold",
@@ -192,8 +197,10 @@ def robot_png(evaluation, task, path, title=None) -> Path:
                       label=_target_line(t)) for t in sc["targets"]]
     if sc["obstacles"]:
         handles.append(Patch(facecolor=sc["obstacle_color"], edgecolor="#4a5a70", alpha=0.4,
-                             label=f"obstacles ({len(sc['obstacles'])} boxes)"))
-    handles.append(Patch(facecolor=sc["base_color"], label="base at origin"))
+                             label=f"obstacles ({sc['obstacle_summary']})"))
+    bx, by, bz = sc["base"]["position"]
+    handles.append(Patch(facecolor=sc["base_color"],
+                         label="base at origin" if bx == by == bz == 0 else f"base at ({bx:.2f}, {by:.2f}, {bz:.2f})"))
     fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=9, frameon=False)
     fig.savefig(path, dpi=120, facecolor="white")
     return path

@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot import Robot
-from .mesh import SORT_STEP, box_edges, outward_normals, shape_mesh, transform, translation
+from .mesh import SORT_STEP, outward_normals, shape_edges, shape_mesh, transform, translation
 
 # Distinct hues for targets. Grey is left out because obstacles and the base are grey.
 TARGET_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf",
@@ -26,7 +26,7 @@ KIND_SHADE = {"base": -0.5, "actuator": -0.35, "link": 0.35, "bracket": 0.0, "en
 NEUTRAL_ARM = "#5a6f8c"        # the arm while animating along a path, which belongs to no single target
 MAX_PATH_FRAMES = 60
 PATH_STEP = 0.04               # rad of joint-space arc length per animation frame, before the cap
-ARROW_REACH = 0.2              # m: how far a drawn tool-axis arrow may stick out past its target, for the bounds
+ARROW_REACH = 0.2              # m: how far a drawn target arrow or frame axis may stick out past it, for the bounds
 
 
 def _resample_path(path, n_joints: int, index: int) -> np.ndarray:
@@ -83,7 +83,7 @@ def pose44(pose12) -> np.ndarray:
 
 
 def _mesh(V: np.ndarray, faces) -> dict:
-    # Micrometre vertices and 1e-6 normals: far below what can be seen, and the HTML stays small.
+    # Vertices to 0.1 micrometre, normals to 1e-6: far below what can be seen, and the HTML stays small.
     return {"vertices": [[_f(v, 7) for v in row] for row in V], "faces": [list(map(int, f)) for f in faces],
             "normals": [[_f(v, 6) for v in row] for row in outward_normals(V, faces)]}
 
@@ -109,14 +109,21 @@ def _axis_degrees(axis_error: float) -> float:
 
 
 def _obstacles(task) -> list[dict]:
-    """Every obstacle of the task as a placed mesh with its outline edges (local frame) for the renderers."""
+    """Every obstacle of the task (voxels, boxes, spheres, cylinders) as a placed mesh, with its outline edges, both
+    in the obstacle's own frame."""
     out = []
-    for b in task.obstacles:
-        V, faces = shape_mesh("box", b.size)
-        out.append({"type": "box", "center": [_f(v) for v in b.center], "size": [_f(v) for v in b.size],
-                    "pose": _pose12(translation(b.center)), **_mesh(V, faces),
-                    "edges": [[[_f(v, 7) for v in p] for p in e] for e in box_edges(b.size)]})
+    for o in task.obstacles:
+        V, faces = shape_mesh(o.kind, o.dims)
+        out.append({"type": o.kind, "dims": [_f(v) for v in o.dims], "pose": _pose12(o.placement), **_mesh(V, faces),
+                    "edges": [[[_f(v, 7) for v in p] for p in e] for e in shape_edges(o.kind, o.dims)]})
     return out
+
+
+def _obstacle_summary(obstacles) -> str:
+    """"3 boxes, 1 sphere": the legend's count by kind."""
+    kinds = [o["type"] for o in obstacles]
+    counts = {k: kinds.count(k) for k in dict.fromkeys(kinds)}
+    return ", ".join(f"{n} {k}" + ("" if n == 1 else "es" if k == "box" else "s") for k, n in counts.items())
 
 
 def scene(evaluation, task, paths=None, title=None) -> dict:
@@ -128,7 +135,7 @@ def scene(evaluation, task, paths=None, title=None) -> dict:
     if len(evaluation.targets) != len(task.targets):
         raise ValueError(f"the evaluation has {len(evaluation.targets)} target results but the task has "
                          f"{len(task.targets)} targets")
-    robot = Robot(evaluation.arrangement)
+    robot = Robot(evaluation.arrangement).for_task(task)    # standing at the task's base pose, as evaluated
     model, chain, arr = robot.model, robot.chain, evaluation.arrangement
     data = model.createData()
     n = chain.n_joints
@@ -146,11 +153,16 @@ def scene(evaluation, task, paths=None, title=None) -> dict:
             raise ValueError(f"target {i + 1}: {q.size} joint angles for an arm with {n} joints")
         if not np.all(np.isfinite(q)):
             raise ValueError(f"target {i + 1}: joint angles must be finite, got {q.tolist()}")
+        # A full-pose target shows its whole frame (columns x, y, z of its orientation) and its orientation error;
+        # a position + axis target its tool axis and axis error.
+        frame = None if tg.orientation is None else [[_f(v) for v in tg.orientation[:, k]] for k in range(3)]
+        angle = (math.degrees(res.orientation_error) if frame is not None and res.orientation_error is not None
+                 else _axis_degrees(res.axis_error))
         targets.append({"label": f"T{i + 1}", "position": [_f(v) for v in tg.position],
-                        "axis": [_f(v) for v in tg.axis], "reached": bool(res.reached),
+                        "axis": [_f(v) for v in tg.axis], "frame": frame, "reached": bool(res.reached),
                         "failure": res.failure or ("" if res.reached else "unreachable"),
                         "position_error": _f(res.position_error), "axis_error": _f(res.axis_error),
-                        "axis_error_deg": _axis_degrees(res.axis_error), "penetration": _f(res.penetration),
+                        "angle_error_deg": _f(angle), "penetration": _f(res.penetration),
                         "color": TARGET_COLORS[i % len(TARGET_COLORS)]})
         configs.append({"target": i, "q": [_f(v) for v in q], **_posed_dict(_Posed(robot, data, q))})
 
@@ -165,12 +177,14 @@ def scene(evaluation, task, paths=None, title=None) -> dict:
     # The base plate sits under the first module, square to its input z axis, like the mounting flange it is.
     first = chain.module_frames[1][1] if len(chain.module_frames) > 1 else np.eye(4)
     base = {"pose": _pose12(first @ translation((0.0, 0.0, -0.006))),
+            "position": [_f(v) for v in (np.eye(4) if robot.base is None else robot.base)[:3, 3]],
             **_mesh(*shape_mesh("cylinder", (0.07, 0.012), 32))}
     obstacles = _obstacles(task)
 
-    # Arrow heads count too, or a target at the edge of the scene loses its arrow.
-    pts = [np.zeros(3)] + [tg.position for tg in task.targets]
-    pts += [tg.position + ARROW_REACH * tg.axis for tg in task.targets]
+    # Arrow heads and frame axes count too, or a target at the edge of the scene loses them.
+    pts = [np.zeros(3), np.array(base["position"])] + [tg.position for tg in task.targets]
+    for tg in task.targets:
+        pts += [tg.position + ARROW_REACH * a for a in ([tg.axis] if tg.orientation is None else tg.orientation.T)]
     for c in configs:
         pts += [np.array(c["tip"])[:3, 3]] + [np.array(p) for p in c["skeleton"]]
     for o in obstacles:
@@ -205,6 +219,7 @@ def scene(evaluation, task, paths=None, title=None) -> dict:
         "configs": configs,
         "paths": path_list,
         "obstacles": obstacles,
+        "obstacle_summary": _obstacle_summary(obstacles),
         "base": base,
         "bounds": [[_f(v) for v in lo], [_f(v) for v in hi]],
         "sort_step": SORT_STEP,

@@ -184,6 +184,10 @@
       const dim = selected !== "all" && selected !== "anim" && selected !== i;
       const col = dim ? "rgba(150,150,150,0.8)" : t.color;
       arrow(t.position, t.axis, aLen, col);
+      // A full pose: its x and y axes too, red and green like the world triad (the tool axis is z).
+      if (t.frame)
+        t.frame.slice(0, 2).forEach((a, k) => seg(t.position, add(t.position, mul(a, 0.7 * aLen)),
+                                                  dim ? col : ["#d62728", "#2ca02c"][k], 2));
       // Targets on top of everything: the tool ends on its target and would otherwise hide the marker it meets.
       dotMark(t.position, col, 5.5, {shape: t.reached ? "o" : "x", label: t.label, top: true,
                                       labelColor: dim ? "#999" : darker(targetRGB[i], 0.7)});
@@ -290,7 +294,7 @@
     tr.className = "t";
     tr.onclick = () => select(i);
     const cells = [null, t.label, t.reached ? "reached" : `not reached: ${t.failure}`,
-                   `${(1000 * t.position_error).toFixed(1)} mm`, `${t.axis_error_deg.toFixed(1)}\u00b0`,
+                   `${(1000 * t.position_error).toFixed(1)} mm`, `${t.angle_error_deg.toFixed(1)}\u00b0`,
                    t.penetration > 0 ? `pen. ${(1000 * t.penetration).toFixed(1)} mm` : ""];
     cells.forEach((c, k) => {
       const td = document.createElement("td");
