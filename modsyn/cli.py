@@ -119,6 +119,12 @@ def _parse_options(pairs, what):
     return out
 
 
+def _untyped(options: dict) -> dict:
+    """Option text for a receiver without an option table (a trainer): JSON where it parses, else the string."""
+    from .interfaces import Option
+    return {k: Option(None, None, "").parse(v, k) for k, v in options.items()}
+
+
 def _plugin(reg, group, name, pairs, what):
     """A plugin made from command-line option text, typed and checked by its option table."""
     return reg.create(group, name, **reg.options(group, name, _parse_options(pairs, what), text=True))
@@ -475,7 +481,7 @@ def train(set_name, init, heuristic, episodes, minutes, resume, ray_address, see
         raise UsageFailure(f"heuristic {heuristic} is not trainable")
     extra = {k: v for k, v in (("init", init), ("ray", ray_address)) if v}
     summary = cls.train(module_set=ms, out=out, episodes=episodes, minutes=minutes, resume=resume, seed=seed,
-                        **extra, **_parse_options(options, "training"))
+                        **extra, **_untyped(_parse_options(options, "training")))
     best = summary["best_validation"]
     click.echo(f"trained {summary['episodes']} episodes in {summary['wall_seconds'] / 60:.1f} min; best validation "
                f"{best['found']}/{best['of']} sets solved, {best['evaluations_to_first']:.1f} evaluations to first "

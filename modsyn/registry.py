@@ -76,7 +76,7 @@ class Registry:
         if id(plugin) in self._origin:
             return " ".join(self._origin[id(plugin)])
         # registered in code, not by an installed distribution: its module or class names it
-        return f"(not installed) {getattr(plugin, '__name__', None) or type(plugin).__qualname__}"
+        return f"(not installed) {getattr(plugin, '__name__', None) or type(plugin).__name__}"
 
     def _hook_items(self, group: str):
         """(hookimpl, items) of every plugin's hook of the group; a hook that raises is a broken package."""
@@ -91,18 +91,20 @@ class Registry:
 
     def _load_classes(self, group: str) -> None:
         found: dict[str, type] = {}
+        packages: dict[str, str] = {}
         broken: dict[str, str] = {}
         for impl, items in self._hook_items(group):
             for cls in items:
-                self._origin.setdefault(id(cls), self._origin.get(id(impl.plugin), ("?", "?")))
+                if id(impl.plugin) in self._origin:
+                    self._origin.setdefault(id(cls), self._origin[id(impl.plugin)])
                 name = getattr(cls, "name", None)
-                package = self._package(cls)
+                package = self._package(cls) if id(cls) in self._origin else self._package(impl.plugin)
                 if not isinstance(name, str) or not name:
                     self._problems.append(f"package {package}: a {GROUPS[group]} without a name ({cls!r})")
                     continue
                 if name in found and found[name] is not cls:
                     broken[name] = (f"{GROUPS[group]} {name!r} is defined by two packages: "
-                                    f"{self._package(found[name])} and {package}; uninstall one")
+                                    f"{packages[name]} and {package}; uninstall one")
                     continue
                 missing = missing_members(cls, PROTOCOLS[group])
                 if missing:
@@ -111,6 +113,7 @@ class Registry:
                                     f"{', '.join(missing)}")
                     continue
                 found[name] = cls
+                packages[name] = package
         for name in broken:
             found.pop(name, None)
         self._classes[group] = found

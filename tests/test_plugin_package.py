@@ -146,3 +146,98 @@ def test_reach_heuristic_rewards_targets_within_reach():
     costs = np.array([near.cost(c) for c in children])
     assert h.score(parent, children, near) == pytest.approx(-costs + 2.0)
     assert h.score(parent, children, far) == pytest.approx(-costs)
+
+
+# -- plugin interfaces and options ------------------------------------------------------------------------------------
+def test_plugin_classes_are_checked_against_their_protocol_at_load():
+    import warnings
+
+    from modsyn.hookspecs import hookimpl
+    from modsyn.registry import PluginError, PluginWarning, Registry, make_plugin_manager
+
+    class NoEvaluate:  # an evaluator without evaluate()
+        name, description, options = "lazy", "does nothing", {}
+
+    class BadOptions:
+        name, description, options = "bad-options", "options not a table", ["a", "b"]
+
+        def score(self, parent, children, task):
+            return np.zeros(len(children))
+
+    class Fine:
+        name, description, options = "fine", "uniform", {"w": (1.0, "old-style option")}
+
+        def __init__(self, registry=None, w=1.0):
+            self.w = w
+
+        def score(self, parent, children, task):
+            return np.zeros(len(children))
+
+    class Package:
+        @hookimpl
+        def modsyn_evaluators(self):
+            return [NoEvaluate]
+
+        @hookimpl
+        def modsyn_heuristics(self):
+            return [BadOptions, Fine]
+
+    reg = Registry(make_plugin_manager([Package()]))
+    with pytest.warns(PluginWarning, match="bad-options"):
+        with pytest.raises(PluginError, match=r"evaluator lazy \(package \(not installed\) Package\) does not "
+                                              r"implement the Evaluator interface.*missing evaluate\(\)"):
+            reg.get_class("evaluators", "lazy")
+    with pytest.raises(PluginError, match=r"heuristic bad-options .*missing a valid option table"):
+        reg.get_class("heuristics", "bad-options")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        reg = Registry(make_plugin_manager([Package()]))
+        assert reg.evaluator("casadi-ik").name == "casadi-ik"  # the others go on, after one warning each
+        assert reg.heuristic("fine", w=2.5).w == 2.5   # the old table form: passed through untyped
+    assert sorted(str(w.message).split()[1] for w in caught if w.category is PluginWarning) == ["bad-options", "lazy"]
+
+
+def test_options_are_typed_checked_and_filled_by_their_table(reg):
+    from modsyn.interfaces import OptionError, UnknownOption, options_of
+    from modsyn_plugins.exhaustive import Exhaustive
+    from modsyn_plugins.genetic import Genetic
+    from modsyn_plugins.torque import Torque
+
+    assert Torque().margin == 1.0 and Genetic().population == 30  # defaults come from the table, once
+    for bad, word in (({"population": 1}, "population"), ({"population": 8.0}, "population"),
+                      ({"elite": 1.0}, "elite"), ({"crossover": "two-point"}, "crossover"),
+                      ({"mutation_rate": float("nan")}, "mutation_rate")):
+        with pytest.raises(OptionError, match=f"genetic: option {word}"):
+            Genetic(**bad)
+    with pytest.raises(OptionError, match="stop_at_first: expected true or false"):
+        Exhaustive(stop_at_first=1)
+    with pytest.raises(UnknownOption, match="unknown option.*colour"):
+        reg.searcher("genetic", colour="red")
+    assert isinstance(UnknownOption("x"), LookupError)
+    # command-line text, by each option's type: ints stay ints, booleans are true/false, None where allowed
+    text = reg.options("searchers", "genetic", {"population": "8", "elite": "0.5", "generations": "null"}, text=True)
+    assert text["population"] == 8 and type(text["population"]) is int and text["elite"] == 0.5
+    assert text["generations"] is None and text["patience"] == 100
+    assert reg.options("searchers", "exhaustive", {"stop_at_first": "false"}, text=True)["stop_at_first"] is False
+    for bad in ("maybe", "yes", "1"):
+        with pytest.raises(OptionError):
+            reg.options("searchers", "exhaustive", {"stop_at_first": bad}, text=True)
+    for bad in ("nan", "Infinity", "1e999", "-0.1", "0"):
+        with pytest.raises(OptionError, match="option margin"):
+            reg.options("evaluators", "torque", {"margin": bad}, text=True)
+    assert reg.options("evaluators", "ompl-motion", {"planner": "RRTstar"}, text=True)["planner"] == "RRTstar"
+    # the first-party plugins declare typed options (the dqn heuristic and the best-first family follow)
+    for group, name in (("evaluators", "casadi-ik"), ("evaluators", "torque"), ("evaluators", "ompl-motion"),
+                        ("searchers", "genetic"), ("searchers", "exhaustive"), ("heuristics", "ha-nlp")):
+        assert all(o.type is not None for o in options_of(reg.get_class(group, name)).values()), name
+
+
+def test_the_example_package_uses_both_option_forms():
+    WorkspaceBox = load_plugin_module("workspace").WorkspaceBox
+    ReachHeuristic = load_plugin_module("reach").ReachHeuristic
+    from modsyn.interfaces import OptionError, resolve_options
+    assert WorkspaceBox().points == "joints"
+    with pytest.raises(OptionError, match="workspace_points: must be one of joints, tip"):
+        WorkspaceBox(workspace_points="elbow")
+    assert resolve_options(ReachHeuristic, {"weight": "2"}, text=True) == {"weight": 2}
+    assert resolve_options(ReachHeuristic, {}) == {}  # the old form: the plugin's own defaults apply

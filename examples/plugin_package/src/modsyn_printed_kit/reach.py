@@ -12,6 +12,7 @@ from modsyn.hookspecs import hookimpl
 class ReachHeuristic:
     name = "reach"
     description = "h = -cost + weight x fraction of targets within the child's reach bound (arm length)"
+    # the older table form, {name: (default, help)}, still works: values arrive untyped and __init__ checks them
     options = {"weight": (1.0, "value of reaching all targets, in cost units (cost = w_J N_J + w_M M)")}
 
     def __init__(self, registry=None, weight=1.0):

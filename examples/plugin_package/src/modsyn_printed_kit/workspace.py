@@ -9,19 +9,22 @@ import pinocchio as pin
 
 from modsyn.evaluation import Evaluation, TargetResult
 from modsyn.hookspecs import hookimpl
+from modsyn.interfaces import Configurable, Option, one_of
 
 DEFAULT_BOX = [[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]]
 
 
-class WorkspaceBox:
+class WorkspaceBox(Configurable):
     name = "workspace-box"
     description = "every joint origin and the tip inside an axis-aligned box at each IK solution (needs an IK before)"
+    # options declared once: modsyn types, checks and fills them before __init__ (modsyn.interfaces.Option)
     options = {
-        "workspace": (DEFAULT_BOX, "box corners [[xmin, ymin, zmin], [xmax, ymax, zmax]] in m"),
-        "workspace_points": ("joints", "what must stay inside: joints (every joint origin and the tip) or tip"),
+        "workspace": Option(DEFAULT_BOX, list, "box corners [[xmin, ymin, zmin], [xmax, ymax, zmax]] in m"),
+        "workspace_points": Option("joints", str, "what must stay inside: joints (every joint origin and the tip) "
+                                                  "or tip", one_of("joints", "tip")),
     }
 
-    def __init__(self, registry=None, workspace=None, workspace_points="joints"):
+    def __init__(self, registry=None, *, workspace, workspace_points):
         box = np.asarray(DEFAULT_BOX if workspace is None else workspace, dtype=float)
         if box.shape != (2, 3) or not np.all(np.isfinite(box)) or np.any(box[0] > box[1]):
             raise ValueError(f"workspace-box: workspace must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] with "
