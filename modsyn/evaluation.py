@@ -1,7 +1,7 @@
 """Evaluation results and the evaluator stack.
 
-An evaluator is a class with `name`, `description`, `options` ({option: (default, help)}) and
-`evaluate(robot, task, previous) -> Evaluation`, where `previous` is the result of the evaluator before it in the
+An evaluator (`modsyn.interfaces.Evaluator`) is a class with `name`, `description`, `options` (a table of
+`modsyn.interfaces.Option`) and `evaluate(robot, task, previous) -> Evaluation`, where `previous` is the result of the evaluator before it in the
 stack (None for the first). Evaluators only ever make targets harder to reach.
 
 Budgets: an evaluator whose `evaluate` (and `evaluate_many`) accepts a `deadline` keyword (a `time.perf_counter()`

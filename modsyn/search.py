@@ -1,6 +1,7 @@
 """The search interface: a searcher explores arrangements under a budget and reports as it goes (anytime).
 
-A searcher is a class with `name`, `description`, `options` and `run(ctx)`, a generator that calls
+A searcher (`modsyn.interfaces.Searcher`, like the heuristic's protocol) is a class with `name`, `description`,
+`options` and `run(ctx)`, a generator that calls
 `ctx.evaluate(arrangement)` for complete robots and `ctx.heuristic.score(...)` for partial ones, and yields after
 each evaluation so the driver can report progress and stop it when the budget is spent. A heuristic is a class with
 `name`, `description`, `options` and `score(parent, children, task) -> array of h` (higher is more promising).
