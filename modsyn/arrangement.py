@@ -7,7 +7,7 @@ from typing import Iterable
 
 import numpy as np
 
-from .moduleset import ModuleSet
+from .moduleset import ModuleSet, next_mask
 
 SEPARATOR = " > "
 
@@ -113,16 +113,13 @@ class Arrangement:
         return w_joints * self.n_joints + w_mass * self.mass
 
     def valid_next(self) -> np.ndarray:
-        """Boolean mask over the catalogue: modules that may be appended."""
+        """Boolean mask over the catalogue: modules that may be appended (`moduleset.next_mask`)."""
         ms = self.module_set
-        if self.complete or len(self) >= ms.n_max:
+        if self.complete:
             return np.zeros(len(ms), dtype=bool)
-        if not self.indices:
-            return ms.is_base.copy()
-        mask = ms.follows[self.indices[-1]] & ~ms.is_base
-        if len(self) == ms.n_max - 1:  # the last slot must finish the robot
-            mask = mask & ms.is_end_effector
-        return mask
+        last = self.indices[-1] if self.indices else 0
+        return next_mask(ms.follows[None], ms.is_base[None], ms.is_end_effector[None], ms.n_max, [last],
+                         [len(self)])[0]
 
     @cached_property
     def one_hot(self) -> np.ndarray:
@@ -137,18 +134,18 @@ class Arrangement:
 def random_arrangement(module_set: ModuleSet, rng: np.random.Generator, n_joints: int | None = None) -> Arrangement:
     """A uniformly random complete arrangement; with `n_joints`, one with exactly that many actuators."""
     ms = module_set
+    follows, is_base, is_ee = ms.follows[None], ms.is_base[None], ms.is_end_effector[None]
     for _ in range(10000):
-        a = Arrangement(ms)
-        while not a.complete:
-            mask = a.valid_next()
+        seq: list[int] = []
+        joints = 0
+        while not (seq and ms.is_end_effector[seq[-1]]):
+            mask = next_mask(follows, is_base, is_ee, ms.n_max, [seq[-1] if seq else 0], [len(seq)])[0]
             if n_joints is not None:
-                if a.n_joints >= n_joints:
-                    mask = mask & ~ms.is_actuator
-                else:
-                    mask = mask & ~ms.is_end_effector
+                mask &= ~ms.is_actuator if joints >= n_joints else ~ms.is_end_effector
             if not mask.any():
                 break
-            a = a.append(rng.choice(np.flatnonzero(mask)))
-        if a.complete and (n_joints is None or a.n_joints == n_joints):
-            return a
+            seq.append(int(rng.choice(np.flatnonzero(mask))))
+            joints += int(ms.is_actuator[seq[-1]])
+        if seq and ms.is_end_effector[seq[-1]] and (n_joints is None or joints == n_joints):
+            return Arrangement(ms, tuple(seq))
     raise ValueError(f"set {ms.name} has no complete arrangement with {n_joints} joints within n_max = {ms.n_max}")

@@ -1,5 +1,5 @@
-"""Synthetic HEBI-part catalogues of any size, for scaling studies: how search time grows with the number of module
-types.
+"""Synthetic catalogues: HEBI-part catalogues of any size, for scaling studies (`synthetic`), and random kits of
+HEBI-like and unlike parts, for training and testing a heuristic on catalogues it never saw (`random_kit`).
 
 `synthetic(n)` always holds the 16 fixed parts (3 base mounts, the six X-series actuators X5-1 ... X8-16, the six X5
 brackets, a tool) and fills the other n - 16 types with X5 tube links: extensions evenly spaced from 0.10 to 0.50 m
@@ -12,8 +12,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from . import hebi
-from .moduleset import ModuleSet
+from .module import Joint, Module, Origin, Shape
+from .moduleset import N_MAX, ModuleSet
 
 FIXED = 3 + len(hebi.ACTUATORS) + len(hebi.BRACKETS) + 1
 SHORTEST, LONGEST = 0.10, 0.50
@@ -48,17 +51,128 @@ def synthetic(n_types: int = 30, n_max: int = 16) -> ModuleSet:
     modules.append(hebi.tool())
     return ModuleSet(f"synthetic-{n_types}-torque", modules, n_max,
                      f"synthetic catalogue of {n_types} HEBI part types (modsyn.synthetic): 3 mounts, 6 actuators, "
-                     f"{n_types - FIXED} X5 links 0.10-0.50 m, 6 brackets, a tool; torque limits checked")
+                     f"{n_types - FIXED} X5 links 0.10-0.50 m, 6 brackets, a tool; torque limits checked",
+                     checks=("torque",))
 
 
-def write_catalogue(n_types: int = 30, folder: Path | None = None) -> Path:
-    if folder is None:
-        import modsyn_module_sets
-        folder = Path(modsyn_module_sets.__file__).parent
+def write_catalogue(n_types: int, folder: Path) -> Path:
     path = Path(folder) / f"synthetic-{n_types}-torque.json"
     synthetic(n_types).save(path)
     return path
 
 
+# -- random kits ---------------------------------------------------------------------------------------------------
+# Parts are either HEBI's own (`hebi` style: X-series actuators, X5 links and brackets, HEBI's connector rule) or
+# made up (`generic` style: actuators of any mass, torque, height and joint range; links of any length, offset and
+# twist that may also follow each other; elbow brackets; pedestal or tilted mounts), so that a network trained on
+# them has seen kits unlike HEBI's. Every kit can reach about a metre: at least one link is LONG_LINK or longer.
+LONG_LINK = 0.35
+KIT_RANGES = {
+    "bases": (1, 3), "actuators": (1, 4), "links": (1, 10), "brackets": (0, 4), "tools": (1, 2),
+    "link_length": (0.06, 0.60), "tool_mass": (0.05, 1.0), "tool_length": (0.02, 0.20),
+    "actuator_mass": (0.2, 1.6), "actuator_torque": (3.0, 80.0), "actuator_height": (0.025, 0.10),
+}
+MOUNTS = {"up": (0.0, 0.0, 0.0), "side": (0.0, math.pi / 2, 0.0), "down": (math.pi, 0.0, 0.0)}
+
+
+def _count(rng, key) -> int:
+    lo, hi = KIT_RANGES[key]
+    return int(rng.integers(lo, hi + 1))
+
+
+def _uniform(rng, key) -> float:
+    lo, hi = KIT_RANGES[key]
+    return float(rng.uniform(lo, hi))
+
+
+def _generic_actuator(rng, name: str) -> Module:
+    mass = _uniform(rng, "actuator_mass")
+    lo, hi = KIT_RANGES["actuator_torque"]
+    torque = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+    height = _uniform(rng, "actuator_height")
+    limit = math.pi if rng.random() < 0.6 else float(rng.uniform(math.pi / 2, math.pi))
+    side = 0.05 + 0.05 * mass
+    housing = Shape("box", (side, side * 0.8, height * 0.9), Origin((0, 0, height / 2)))
+    inertia = mass * side ** 2 / 6
+    return Module(name, "actuator", (hebi.MOUNT, hebi.LINK_END), hebi.FLANGE, Origin((0, 0, height)), mass,
+                  (0, 0, height / 2), (inertia, inertia, inertia, 0, 0, 0), Joint(-limit, limit, torque),
+                  (housing,), f"generic actuator, {mass:.2f} kg, {torque:.1f} Nm, joint +-{limit:.2f} rad")
+
+
+def _generic_link(rng, name: str, length: float, chainable: bool) -> Module:
+    twist = float(rng.choice([0.0, math.pi / 2, -math.pi / 2, math.pi]))
+    offset = float(rng.uniform(0.0, 0.06))
+    radius = float(rng.uniform(0.012, 0.035))
+    mass = float(rng.uniform(0.3, 1.5)) * length + float(rng.uniform(0.05, 0.3))
+    rod = mass * length ** 2 / 12
+    body = Shape("cylinder", (radius, max(length - 2 * radius, 0.01)), Origin((length / 2, 0, offset), (0, math.pi / 2, 0)))
+    inputs = (hebi.FLANGE, hebi.LINK_END) if chainable else (hebi.FLANGE,)
+    return Module(name, "link", inputs, hebi.LINK_END, Origin((length, 0, 2 * offset), (twist, 0, 0)), mass,
+                  (length / 2, 0, offset), (0, rod, rod, 0, 0, 0), None, (body,),
+                  f"generic link, {length:.3f} m, twist {twist:.2f} rad")
+
+
+def _generic_bracket(rng, name: str) -> Module:
+    y, z = float(rng.uniform(0.02, 0.08)) * rng.choice([-1, 1]), float(rng.uniform(0.03, 0.10))
+    mass = float(rng.uniform(0.05, 0.4))
+    roll = math.copysign(math.pi / 2, -y)
+    body = Shape("box", (0.04, abs(y), z), Origin((0, y / 2, z / 2)))
+    i = 0.4 * mass * 0.06 ** 2
+    return Module(name, "bracket", (hebi.FLANGE,), hebi.LINK_END, Origin((0, y, z), (roll, 0, 0)), mass,
+                  (0, y / 2, z / 2), (i, i, i, 0, 0, 0), None, (body,), "generic elbow bracket")
+
+
+def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX) -> ModuleSet:
+    """A random catalogue: 1-3 mounts, 1-4 actuator types, 1-10 links, 0-4 brackets, 1-2 tools (`KIT_RANGES`), each
+    part HEBI's own or made up (half the kits are all-HEBI; the other half mix both styles part by part). A third of
+    the kits declare torque checks; the others have their actuators' torques but do not ask for the check."""
+    all_hebi = rng.random() < 0.5
+
+    def hebi_style() -> bool:
+        return all_hebi or rng.random() < 0.5
+
+    modules: list[Module] = []
+    for k, mount in enumerate(rng.choice(list(MOUNTS), size=_count(rng, "bases"), replace=False)):
+        rpy = MOUNTS[str(mount)]
+        if not hebi_style():  # a pedestal, possibly tilted
+            rpy = tuple(float(a) for a in np.asarray(rpy) + rng.normal(0, 0.2, 3))
+        modules.append(hebi.base(f"base-{k}", rpy, "random mount"))
+    hebi_types = list(rng.permutation(list(hebi.ACTUATORS)))
+    for k in range(_count(rng, "actuators")):
+        if hebi_style() and hebi_types:
+            modules.append(hebi.actuator(f"actuator-{k}", str(hebi_types.pop())))
+        else:
+            modules.append(_generic_actuator(rng, f"actuator-{k}"))
+    n_links = _count(rng, "links")
+    lengths = [_uniform(rng, "link_length") for _ in range(n_links)]
+    lengths[int(rng.integers(n_links))] = float(rng.uniform(LONG_LINK, KIT_RANGES["link_length"][1]))
+    chainable = not all_hebi and rng.random() < 0.5
+    for k, length in enumerate(lengths):
+        if hebi_style() and not chainable:
+            modules.append(hebi.x5_link(f"link-{k}", round(length, 3), float(rng.choice([0.0, math.pi / 2]))))
+        else:
+            modules.append(_generic_link(rng, f"link-{k}", length, chainable))
+    for k in range(_count(rng, "brackets")):
+        if hebi_style():
+            modules.append(hebi.bracket(f"bracket-{k}", str(rng.choice(list(hebi.BRACKETS)))))
+        else:
+            modules.append(_generic_bracket(rng, f"bracket-{k}"))
+    for k in range(_count(rng, "tools")):
+        modules.append(hebi.tool(f"tool-{k}", round(_uniform(rng, "tool_mass"), 3),
+                                 round(_uniform(rng, "tool_length"), 3)))
+    order = rng.permutation(len(modules))  # catalogue order carries no meaning
+    torque = rng.random() < 1 / 3
+    return _module_set(name, [modules[i] for i in order], n_max, torque)
+
+
+def _module_set(name, modules, n_max, torque: bool) -> ModuleSet:
+    description = "random kit (modsyn.synthetic.random_kit)" + ("; torque limits checked" if torque else "")
+    try:
+        return ModuleSet(name, modules, n_max, description, checks=("torque",) if torque else ())
+    except TypeError:  # a ModuleSet without declared checks
+        return ModuleSet(name + ("-torque" if torque else ""), modules, n_max, description)
+
+
 if __name__ == "__main__":
-    print(write_catalogue())
+    import sys
+    print(write_catalogue(int(sys.argv[1]) if len(sys.argv) > 1 else 30, Path(sys.argv[2] if len(sys.argv) > 2 else ".")))

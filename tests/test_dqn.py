@@ -1,8 +1,9 @@
-"""The DQN heuristic and its training: masking, hindsight targets, resume, and that training helps search."""
+"""The dqn heuristic: masking, the universal network's invariances, rollouts, hindsight, safe files, training."""
 from __future__ import annotations
 
 import json
-import os
+import math
+import pickle
 import signal
 import subprocess
 import sys
@@ -16,9 +17,18 @@ torch = pytest.importorskip("torch")
 from modsyn import Arrangement, Robot, Target, Task
 from modsyn.arrangement import random_arrangement
 from modsyn.evaluation import EvaluatorStack
+from modsyn.module import Joint, Module
+from modsyn.moduleset import ModuleSet
 from modsyn.registry import registry
+from modsyn.synthetic import random_kit
+from modsyn_plugins.dqn import env
 from modsyn_plugins.dqn import train as dqn_train
-from modsyn_plugins.dqn.heuristic import WEIGHTS, DQNHeuristic, build_network, load_network, weights_path
+from modsyn_plugins.dqn.features import FEATURES, KitArrays, masks, module_features
+from modsyn_plugins.dqn.heuristic import WEIGHTS, DQNHeuristic, weights_path
+from modsyn_plugins.dqn.network import (build_network, build_universal, load_checkpoint, load_network,
+                                        save_checkpoint)
+
+UNIVERSAL_CONFIG = {**dqn_train.network_config(dqn_train.Config())}
 
 
 @pytest.fixture(scope="module")
@@ -38,46 +48,121 @@ def random_prefix(ms, rng):
     return a
 
 
-def test_masked_actions_are_never_choosable(hebi11):
+def universal_heuristic(ms, seed=0):
+    torch.manual_seed(seed)
+    return DQNHeuristic.with_network(build_universal().eval(), ms, UNIVERSAL_CONFIG)
+
+
+TASK = Task((Target([0.4, 0.2, 0.3], [0, 0, 1]), Target([-0.3, 0.5, 0.1], [1, 0, 0])))
+
+
+@pytest.mark.parametrize("kind", ["one-hot", "universal"])
+def test_masked_actions_are_never_choosable(hebi11, kind):
     rng = np.random.default_rng(0)
     torch.manual_seed(0)
-    net = build_network(hebi11.n_max, len(hebi11))
-    h = DQNHeuristic.with_network(net, hebi11)
-    task = Task((Target([0.4, 0.2, 0.3], [0, 0, 1]), Target([-0.3, 0.5, 0.1], [1, 0, 0])))
-    for _ in range(200):
+    if kind == "one-hot":
+        cfg = {"architecture": "one-hot", "modules": list(hebi11.names), "n_max": hebi11.n_max}
+        h = DQNHeuristic.with_network(build_network(hebi11.n_max, len(hebi11)).eval(), hebi11, cfg)
+    else:
+        h = universal_heuristic(hebi11)
+    for _ in range(100):
         a = random_prefix(hebi11, rng)
-        q = h.q_values(a, task)
+        q = h.q_values(a, TASK)
         valid = a.valid_next()  # the truth: the arrangement's own connection rule
         assert np.all(np.isneginf(q[:, ~valid]))
         assert np.all(np.isfinite(q[:, valid]))
-        children = a.children()
-        assert np.all(np.isfinite(h.score(a, children, task)))
+        assert np.all(np.isfinite(h.score(a, a.children(), TASK)))
 
 
-def test_vectorised_masks_equal_valid_next(hebi11):
+def test_batched_masks_of_many_catalogues_equal_valid_next(hebi11):
+    """The training loop's masks over padded arrays of several catalogues at once are each arrangement's own."""
     rng = np.random.default_rng(1)
-    tables = dqn_train.Tables(hebi11, dqn_train.Config())
-    prefixes = [random_prefix(hebi11, rng) for _ in range(300)]
-    seqs = np.full((len(prefixes), hebi11.n_max), -1)
+    sets = [hebi11, registry().module_set("hebi-16-torque")] + [random_kit(rng, f"k{i}") for i in range(4)]
+    prefixes = [random_prefix(sets[i % len(sets)], rng) for i in range(300)]
+    kits = [KitArrays.of(a.module_set, 0.025, 0.1, 48) for a in prefixes]
+    stacked = KitArrays(**{f: np.stack([getattr(k, f) for k in kits]) for f in KitArrays.__dataclass_fields__})
+    seqs = np.full((len(prefixes), 16), -1)
     for k, a in enumerate(prefixes):
         seqs[k, :len(a)] = a.indices
-    lengths = np.array([len(a) for a in prefixes])
-    masks = tables.masks(seqs, lengths)
+    got = masks(stacked, seqs, np.array([len(a) for a in prefixes]))
     for k, a in enumerate(prefixes):
-        assert np.array_equal(masks[k], a.valid_next()), str(a)
-        assert np.array_equal(tables.one_hot(seqs[k:k + 1], lengths[k:k + 1])[0], a.one_hot)
+        n = len(a.module_set)
+        assert np.array_equal(got[k, :n], a.valid_next()), str(a)
+        assert not got[k, n:].any()
 
 
-def test_rollouts_build_valid_complete_robots(hebi11):
+def test_module_features_say_what_the_module_is(hebi11):
+    x5 = module_features(hebi11["X5-9"])
+    assert x5.shape == (FEATURES,)
+    assert x5[1] == 1 and x5[[0, 2, 3, 4]].sum() == 0                 # kind: actuator
+    assert x5[5:8] == pytest.approx([0, 0, 0.03105])                  # output 31 mm up the joint axis
+    assert x5[8:11] == pytest.approx([0, 0, 1]) and x5[11:14] == pytest.approx([1, 0, 0])
+    assert x5[14:16] == pytest.approx([-1, 1])                        # joint range [-pi, pi]
+    assert x5[16] == pytest.approx(math.log10(13.0))                  # 13 Nm peak
+    assert x5[17] == pytest.approx(0.36)                              # kg
+    link = module_features(hebi11["link-0.50-twist"])
+    assert link[2] == 1 and link[5] == pytest.approx(0.5)             # a link, output 0.5 m along x
+    assert link[8:11] == pytest.approx([0, -1, 0], abs=1e-12)          # twist pi/2 about x turns z to -y
+
+
+def _permuted(ms, order, rename=False):
+    modules = [ms.modules[i] for i in order]
+    if rename:
+        import dataclasses
+        modules = [dataclasses.replace(m, name=f"part{k}") for k, m in enumerate(modules)]
+    return ModuleSet(ms.name + "-perm", modules, ms.n_max, checks=ms.checks)
+
+
+@pytest.mark.parametrize("set_name", ["hebi-11", "hebi-16-torque"])
+def test_universal_scores_are_invariant_to_permuting_and_renaming_modules(set_name):
+    ms = registry().module_set(set_name)
+    rng = np.random.default_rng(5)
+    order = rng.permutation(len(ms))
+    other = _permuted(ms, order, rename=True)
+    position = {int(old): new for new, old in enumerate(order)}
+    h1, h2 = universal_heuristic(ms, seed=3), universal_heuristic(other, seed=3)
+    for _ in range(40):
+        a = random_prefix(ms, rng)
+        b = Arrangement(other, tuple(position[i] for i in a.indices))
+        q1, q2 = h1.q_values(a, TASK), h2.q_values(b, TASK)
+        np.testing.assert_allclose(q1, q2[:, [position[i] for i in range(len(ms))]], rtol=1e-5, atol=1e-5)
+        s1 = h1.score(a, a.children(), TASK)
+        s2 = dict(zip((c.indices[-1] for c in b.children()), h2.score(b, b.children(), TASK)))
+        np.testing.assert_allclose(s1, [s2[position[c.indices[-1]]] for c in a.children()], rtol=1e-5, atol=1e-5)
+
+
+def test_universal_network_takes_a_kit_of_unseen_kind_counts():
+    """2 actuator types and 9 links (plus a catalogue wider than any random kit: 8 actuators, 14 links)."""
+    from modsyn import hebi
+    for n_act, n_links in ((2, 9), (8, 14)):
+        mods = [hebi.base("b", (0, 0, 0))]
+        mods += [Module(f"a{i}", "actuator", (hebi.MOUNT, hebi.LINK_END), hebi.FLANGE, mass=0.3 + 0.1 * i,
+                        joint=Joint(peak_torque=5.0 + i)) for i in range(n_act)]
+        mods += [hebi.x5_link(f"l{i}", 0.1 + 0.05 * i, (i % 2) * math.pi / 2) for i in range(n_links)]
+        ms = ModuleSet(f"kit-{n_act}-{n_links}", mods + [hebi.tool()])
+        h = universal_heuristic(ms)
+        rng = np.random.default_rng(6)
+        for _ in range(30):
+            a = random_prefix(ms, rng)
+            q = h.q_values(a, TASK)
+            assert q.shape == (2, len(ms))
+            assert np.all(np.isneginf(q[:, ~a.valid_next()])) and np.all(np.isfinite(q[:, a.valid_next()]))
+
+
+def test_rollouts_of_many_kits_build_valid_complete_robots():
     rng = np.random.default_rng(2)
     torch.manual_seed(2)
-    net = build_network(hebi11.n_max, len(hebi11))
+    net = build_universal()
     cfg = dqn_train.Config()
-    tables = dqn_train.Tables(hebi11, cfg)
-    tasks = [dqn_train.random_episode_task(rng, 10, cfg) for _ in range(64)]
+    sets = [random_kit(rng, f"k{i}") for i in range(8)]
+    store = env.KitStore(16, 48)
+    slots = [store.add(KitArrays.of(ms, 0.025, 0.1, 48)) for ms in sets]
+    which = rng.integers(0, len(sets), 48)
+    tasks = [env.episode_task(rng, 10, 0.5, cfg) for _ in which]
     for temperature in (1.0, 0.0):
-        for seq in dqn_train.rollout(net, tables, tasks, temperature, rng, torch):
-            assert Arrangement(hebi11, seq).complete  # the constructor refuses any invalid connection
+        for k, seq in zip(which, env.rollout(net, store.gather([slots[k] for k in which]), tasks, 16, temperature,
+                                             rng, torch)):
+            assert Arrangement(sets[k], seq).complete  # the constructor refuses any invalid connection
 
 
 def test_hindsight_and_fk_targets_are_really_reached(hebi11):
@@ -86,18 +171,18 @@ def test_hindsight_and_fk_targets_are_really_reached(hebi11):
     cfg = dqn_train.Config()
     reg = registry()
     robots = [Robot(random_arrangement(hebi11, rng, int(rng.integers(2, 6)))) for _ in range(12)]
-    tasks = [dqn_train.random_episode_task(rng, 6, cfg) for _ in robots]
+    tasks = [env.episode_task(rng, 6, 0.5, cfg) for _ in robots]
     evaluations = EvaluatorStack([reg.evaluator("casadi-ik")]).evaluate_many(list(zip(robots, tasks)))
     relabelled = []
     for robot, task, ev in zip(robots, tasks, evaluations):
-        for t in dqn_train.hindsight_tasks(robot, task, ev, rng, cfg, 6, torque=False):
+        for t in env.hindsight_tasks(robot, task, ev.feasible, ev.targets[0].joint_angles, rng, cfg, 6, 0.5,
+                                     torque=False):
             relabelled.append((robot, t))
     assert len(relabelled) >= 12
     checker = EvaluatorStack([reg.evaluator("casadi-ik", seed=99, restarts=32)])
     reached = 0
     for robot, t in relabelled:
-        target = t.targets[0]
-        assert t.grid.voxel_of(target.position) not in t.grid.occupied
+        assert not any(b.contains(t.targets[0].position) for b in t.obstacles)
         reached += checker.evaluate(robot, t).feasible
     assert reached / len(relabelled) >= 0.95, f"{reached}/{len(relabelled)}"
 
@@ -108,67 +193,126 @@ def test_hindsight_respects_torque_limits():
     robot = Robot(Arrangement.parse(ms, "base-side > X5-9 > link-0.50 > X5-9 > link-0.50 > X5-9 > link-0.50 > tool"))
     probe = Task((Target([1, 0, 0], [0, 0, 1]),))
     qs = [rng.uniform(-np.pi, np.pi, 3) for _ in range(200)]
-    kept = dqn_train.reached_pose_targets(robot, probe, qs, torque=True)
+    kept = env.reached_pose_targets(robot, probe, qs, torque=True)
     assert 0 < len(kept) < len(qs)  # a long X5 arm is overloaded in many poses, not in all
     for _, q in kept:
         assert np.all(np.abs(robot.gravity_torques(q)) <= 13.0)
 
 
-def test_resume_after_kill_reaches_the_same_episode_count(tmp_path):
+# -- files ----------------------------------------------------------------------------------------------------------
+class Exploit:
+    def __reduce__(self):
+        return (open, ("/tmp/modsyn-pwned", "w"))
+
+
+def test_a_crafted_pickle_never_runs(tmp_path, hebi11):
+    import os
+    marker = "/tmp/modsyn-pwned"
+    if os.path.exists(marker):
+        os.remove(marker)
+    bad = tmp_path / "weights.pt"
+    bad.write_bytes(pickle.dumps({"state_dict": Exploit()}))
+    bad.with_suffix(".json").write_text(json.dumps({"config": UNIVERSAL_CONFIG}))
+    with pytest.raises(ValueError, match="weights.pt: not a modsyn checkpoint"):
+        load_network(bad)
+    h = DQNHeuristic(weights=str(bad))
+    with pytest.raises(ValueError, match="not a modsyn checkpoint"):
+        h.prepare(hebi11, TASK)
+    assert not os.path.exists(marker)
+    # and through the command line, as a user passing someone's "trained weights" would
+    out = subprocess.run([sys.executable, "-m", "modsyn.cli", "search", "examples/shelf-pick.json", "--time-limit",
+                          "2", "--heuristic", "dqn", "--heuristic-option", f"weights={bad}", "--no-pictures",
+                          "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert out.returncode == 2 and "not a modsyn checkpoint" in out.stderr
+    assert not os.path.exists(marker)
+
+
+def test_a_file_that_is_not_a_checkpoint_is_refused_by_name(tmp_path):
+    p = tmp_path / "x.pt"
+    p.write_bytes(b"\x00garbage")
+    with pytest.raises(ValueError, match="x.pt: not a modsyn checkpoint"):
+        load_checkpoint(p)
+    save_checkpoint(tmp_path / "y.pt", {"state_dict": build_universal().state_dict()}, UNIVERSAL_CONFIG)
+    net, record = load_network(tmp_path / "y.pt")
+    assert record["config"]["architecture"] == "universal"
+    (tmp_path / "y.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match="y.json"):
+        load_checkpoint(tmp_path / "y.pt")
+
+
+# -- training -------------------------------------------------------------------------------------------------------
+SMALL = ["--option", "episodes_per_batch=32", "--option", "kits_per_batch=2", "--option", "buffer_episodes=4000",
+         "--option", "validate_every=100000", "--option", "validation_count=1", "--option",
+         "validation_evaluations=2"]
+
+
+def test_resume_after_kill_reaches_the_same_episode_count_and_logs_each_batch_once(tmp_path):
     out = tmp_path / "run"
-    args = [sys.executable, "-m", "modsyn.cli", "train", "--set", "hebi-11", "--episodes", "1200", "--out", str(out),
-            "--option", "checkpoint_every=128", "--option", "validate_every=100000",
-            "--option", "validation_count=1", "--option", "validation_evaluations=2"]
+    args = [sys.executable, "-m", "modsyn.cli", "train", "--episodes", "640", "--out", str(out),
+            "--option", "checkpoint_every=96", *SMALL]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 300
     while not (out / "last.pt").exists() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
     assert (out / "last.pt").exists()
+    time.sleep(1.0)  # let it log past the checkpoint, so the resumed log must drop those rows
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    killed_at = torch.load(out / "last.pt", weights_only=False)["stats"]["episodes"]
-    assert 0 < killed_at < 1200
+    killed_at = load_checkpoint(out / "last.pt")[1]["stats"]["episodes"]
+    assert 0 < killed_at < 640
     done = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads((out / "training.json").read_text())
-    batch = dqn_train.Config().episodes_per_batch
-    assert summary["episodes"] == -(-1200 // batch) * batch  # what an uninterrupted run of 1200 reaches
-    net, blob = load_network(out / "best.pt", registry().module_set("hebi-11"))
-    assert blob["config"]["modules"] == list(registry().module_set("hebi-11").names)
+    assert summary["episodes"] == 640  # what an uninterrupted run reaches (640 is a whole number of batches)
     episodes = [int(r.split(",")[0]) for r in (out / "log.csv").read_text().splitlines()[1:]]
-    assert episodes == sorted(episodes) and episodes[-1] == summary["episodes"]
+    assert episodes == list(range(32, 641, 32))  # every batch once, in order
+    net, record = load_network(out / "best.pt")
+    assert record["config"]["architecture"] == "universal"
 
 
-def test_a_minute_of_training_beats_the_untrained_network(tmp_path):
-    """On a reduced catalogue and single-target tasks, ~3000 episodes lift graph-search success (3 evaluations).
+def test_resume_refuses_a_crafted_checkpoint(tmp_path):
+    import os
+    marker = "/tmp/modsyn-pwned"
+    if os.path.exists(marker):
+        os.remove(marker)
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "last.pt").write_bytes(pickle.dumps({"state_dict": Exploit()}))
+    (out / "last.json").write_text(json.dumps({"config": UNIVERSAL_CONFIG, "stats": {}}))
+    res = subprocess.run([sys.executable, "-m", "modsyn.cli", "train", "--episodes", "64", "--resume", "--out",
+                          str(out), *SMALL], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "last.pt: not a modsyn checkpoint" in res.stderr
+    assert not os.path.exists(marker)
 
-    With the lower-bound targets, which learn single targets fastest (without them 3000 episodes are not enough)."""
+
+def test_training_for_one_catalogue_beats_the_untrained_network(tmp_path):
+    """On a reduced catalogue and single-target tasks, a short fixed-catalogue run lifts graph-search success."""
     reg = registry()
     ms = reg.module_set("hebi-11").subset(["base-up", "base-side", "X5-9", "link-0.25", "link-0.50",
                                            "link-0.50-twist", "bracket-light-right", "tool"], name="hebi-mini",
                                           n_max=12)
     rng = np.random.default_rng(11)
-    tasks = [dqn_train.random_task(rng, 1, 0, name=f"validation-{i}") for i in range(10)]
-    summary = dqn_train.train(ms, tmp_path / "run", episodes=3000, progress=False, validation_tasks=tasks,
+    pairs = [(ms, dqn_train.random_task(rng, 1, 0, name=f"validation-{i}")) for i in range(10)]
+    summary = dqn_train.train(ms, tmp_path / "run", episodes=3000, progress=False, validation_pairs=pairs,
                               validation_evaluations=3, validation_seconds=30, validate_every=1500,
-                              curriculum_episodes=1000, temperature_episodes=2000, max_obstacles=0, lower_bound=True)
+                              curriculum_episodes=1000, temperature_episodes=2000, max_obstacles=0)
     untrained = summary["validations"][0]
     assert untrained["episodes"] == 0
     best = summary["best_validation"]
     assert best["found"] > untrained["found"], summary["validations"]
-    # the kept checkpoint is the one validation chose, and it loads for the reduced set
-    net, blob = load_network(tmp_path / "run" / "best.pt", ms)
-    assert blob["stats"]["best_validation"]["episodes"] == best["episodes"]
+    net, record = load_network(tmp_path / "run" / "best.pt")  # the kept checkpoint is the one validation chose
+    assert record["stats"]["best_validation"]["episodes"] == best["episodes"]
 
 
+# -- shipped networks -----------------------------------------------------------------------------------------------
 SHIPPED = sorted(p.stem for p in WEIGHTS.glob("*.pt"))
 
 
-def test_the_paper_catalogues_have_shipped_networks():
+def test_the_paper_catalogues_and_any_kit_have_shipped_networks():
     assert {"hebi-11", "hebi-16-torque"} <= set(SHIPPED)
 
 
-@pytest.mark.parametrize("set_name", SHIPPED)
+@pytest.mark.parametrize("set_name", [s for s in SHIPPED if s != "universal"])
 def test_shipped_network_repeats_its_recorded_validation(set_name):
     """The shipped weights are the checkpoint their record says: graph search with them solves the recorded
     validation sets (regenerated from the recorded seed) after the recorded number of evaluations."""
@@ -179,11 +323,9 @@ def test_shipped_network_repeats_its_recorded_validation(set_name):
     assert cfg["modules"] == list(ms.names) and cfg["n_max"] == ms.n_max
     tasks = dqn_train.validation_set(cfg["validation_seed"], cfg["validation_count"], cfg["validation_targets"],
                                      cfg["max_obstacles"])
-
-    def make_stack():
-        return dqn_train.evaluator_stack(reg, cfg["seed"], cfg["torque"])
     # an evaluation budget only: what is found must not depend on this machine's speed
-    found, evaluations, _ = dqn_train.validate(reg.heuristic("dqn"), ms, make_stack, tasks,
+    found, evaluations, _ = dqn_train.validate(reg.heuristic("dqn"), [(ms, t) for t in tasks],
+                                               lambda _: dqn_train.evaluator_stack(reg, cfg["seed"], cfg["torque"]),
                                                cfg["validation_evaluations"], None)
     assert found == best["found"]
     assert evaluations == pytest.approx(best["evaluations_to_first"], abs=1e-9)

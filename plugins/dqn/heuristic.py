@@ -1,8 +1,8 @@
-"""`dqn`: the learned heuristic of the paper (sections 3.1-3.3, figure 4).
+"""`dqn`: the learned heuristic of the paper (sections 3.1-3.3).
 
-The network maps (arrangement one-hot n_max x N_m, target [p, n], 5x5x5 obstacle grid) to N_m Q-values: the expected
-return of appending each module, where the return is eq. (7)-(8): minus the cost of every module still to be added
-plus 1 if the finished robot reaches the target. Invalid modules are masked to -inf, so search can never pick them.
+The network maps (arrangement, target [p, n], obstacles) to one Q-value per module: the expected return of appending
+it, where the return is eq. (7)-(8): minus the cost of every module still to be added, plus 1 if the finished robot
+reaches the target. Invalid modules are masked to -inf, so search can never pick them.
 
 Heuristic of a child A + m of A, for targets T_1..T_N (eq. 11, plus the cost already paid):
 
@@ -12,17 +12,25 @@ The paper's eq. (11) is the plain sum of Q-values; Q only counts what is still t
 node above a shallow one that will end in the same robot. Adding the cost already paid makes h an estimate of the
 final objective (6) for every node, equal to it at terminal actions as eq. (10) states, and so comparable across
 depths. `past_cost=False` gives the paper's form.
+
+Which network: the catalogue's own shipped weights where they exist (trained for exactly its modules), else the
+shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16.
+Full-pose targets are seen by their position and tool axis (the z axis of their orientation): no network has been
+trained on orientations yet.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from modsyn.hookspecs import hookimpl
+from modsyn.occupancy import encoding_of
+
+from .features import KitArrays, module_features
+from .network import load_network, masked
 
 WEIGHTS = Path(__file__).parent / "weights"
+UNIVERSAL = "universal"
 
 
 def _torch():
@@ -30,85 +38,90 @@ def _torch():
     return torch
 
 
-def build_network(n_max: int, n_modules: int, grid_shape=(5, 5, 5), hidden=256, channels=16):
-    """Conv3D over the grid, fully connected ReLU layers over [arrangement, target, grid features]."""
-    torch = _torch()
-    nn = torch.nn
-
-    class QNetwork(nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.n_max, self.n_modules, self.grid_shape = n_max, n_modules, tuple(grid_shape)
-            self.conv = nn.Sequential(
-                nn.Conv3d(1, channels, 3, padding=1), nn.ReLU(),
-                nn.Conv3d(channels, channels, 3, stride=2, padding=1), nn.ReLU(),
-                nn.Flatten(),
-            )
-            with torch.no_grad():
-                n_conv = self.conv(torch.zeros(1, 1, *grid_shape)).shape[1]
-            self.head = nn.Sequential(
-                nn.Linear(n_max * n_modules + 6 + n_conv, hidden), nn.ReLU(),
-                nn.Linear(hidden, hidden), nn.ReLU(),
-                nn.Linear(hidden, hidden), nn.ReLU(),
-                nn.Linear(hidden, n_modules),
-            )
-
-        def forward(self, arrangement, target, grid):
-            g = self.conv(grid.unsqueeze(1))
-            return self.head(torch.cat([arrangement.flatten(1), target, g], dim=1))
-
-    return QNetwork()
+def weights_path(name: str) -> Path:
+    return WEIGHTS / f"{name}.pt"
 
 
-def masked(q, mask):
-    """Q-values with invalid modules at -inf: no argmax, softmax or heap can choose them."""
-    torch = _torch()
-    return torch.where(mask, q, torch.full_like(q, -torch.inf))
+def own_weights(module_set) -> Path | None:
+    """The shipped network trained for exactly this catalogue (same modules in the same order, same n_max)."""
+    import json
+    path = weights_path(module_set.name)
+    if not path.exists():
+        return None
+    cfg = json.loads(path.with_suffix(".json").read_text())["config"]
+    if cfg.get("architecture", "one-hot") == "one-hot" and (cfg["modules"] != list(module_set.names)
+                                                            or cfg["n_max"] != module_set.n_max):
+        return None
+    return path
 
 
-def weights_path(module_set_name: str) -> Path:
-    return WEIGHTS / f"{module_set_name}.pt"
+def _resolve(weights) -> Path:
+    """A `weights` option: a path, or the name of shipped weights (e.g. `universal`)."""
+    p = Path(str(weights))
+    if p.suffix != ".pt" and weights_path(str(weights)).exists():
+        return weights_path(str(weights))
+    return p
 
 
-def save_checkpoint(path: Path, net, config: dict, extra: dict | None = None) -> None:
-    """Write atomically: a killed run never leaves a half-written file behind."""
-    torch = _torch()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"state_dict": net.state_dict(), "config": config, **(extra or {})}, tmp)
-    tmp.replace(path)
+class LoadedNetwork:
+    """A network with what it needs to score one catalogue: its input form, and the catalogue as arrays."""
 
+    def __init__(self, net, config: dict, module_set):
+        self.net, self.config, self.module_set = net, config, module_set
+        self.universal = config.get("architecture", "one-hot") == "universal"
+        if self.universal:
+            if module_set.n_max > net.n_max:
+                raise ValueError(f"the universal network takes catalogues of n_max <= {net.n_max}; set "
+                                 f"{module_set.name} has n_max {module_set.n_max}")
+            torch = _torch()
+            kit = KitArrays.of(module_set, 0.0, 0.0)
+            self.kit = torch.from_numpy(kit.features)[None]
+            self.kit_valid = torch.from_numpy(kit.valid)[None]
+            self.torque = torch.tensor([float(kit.torque)])
+            self.module_features = np.array([module_features(m) for m in module_set.modules])
+        elif config["modules"] != list(module_set.names) or config["n_max"] != module_set.n_max:
+            raise ValueError(f"network trained for modules {config['modules']} (n_max {config['n_max']}), not for "
+                             f"set {module_set.name} {list(module_set.names)}")
 
-def load_network(path: Path, module_set):
-    torch = _torch()
-    blob = torch.load(path, map_location="cpu", weights_only=False)
-    cfg = blob["config"]
-    if cfg["modules"] != list(module_set.names) or cfg["n_max"] != module_set.n_max:
-        raise ValueError(f"{path}: trained for modules {cfg['modules']} (n_max {cfg['n_max']}), "
-                         f"not for set {module_set.name} {list(module_set.names)}")
-    net = build_network(cfg["n_max"], len(cfg["modules"]), tuple(cfg["grid_shape"]), cfg["hidden"], cfg["channels"])
-    net.load_state_dict(blob["state_dict"])
-    net.eval()
-    return net, blob
+    def q_values(self, arrangement, task) -> np.ndarray:
+        """Masked Q-values (N_T x N_m) of appending each module to `arrangement`, one row per target."""
+        torch = _torch()
+        nt = len(task.targets)
+        t = torch.from_numpy(task.target_array.astype(np.float32))
+        mask = torch.from_numpy(arrangement.valid_next()).expand(nt, -1)
+        with torch.no_grad():
+            if self.universal:
+                seq = np.zeros((self.net.n_max, self.module_features.shape[1]), dtype=np.float32)
+                seq[:len(arrangement)] = self.module_features[list(arrangement.indices)]
+                g = torch.from_numpy(np.array(encoding_of(task)))[None].expand(nt, -1, -1, -1, -1)
+                q = self.net(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
+                             self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g)
+            else:
+                a = torch.from_numpy(np.array(arrangement.one_hot)).expand(nt, -1, -1)
+                g = torch.from_numpy(np.array(task.occupancy())).expand(nt, -1, -1, -1)
+                q = self.net(a, t, g)
+            return masked(q, mask).numpy()
 
 
 class DQNHeuristic:
     name = "dqn"
     description = "learned Q-values of adding each module (UVFA + HER), summed over targets (eq. 11)"
     options = {
-        "weights": (None, "path of a checkpoint (default: the shipped weights of the module set)"),
+        "weights": (None, "checkpoint path or shipped name (default: the set's own weights, else `universal`)"),
         "past_cost": (True, "add the cost already paid, so h estimates the final objective at every depth"),
     }
 
     def __init__(self, registry=None, weights=None, past_cost=True):
+        if not isinstance(past_cost, bool):
+            raise ValueError(f"dqn option past_cost: expected true or false, got {past_cost!r}")
         self.weights = weights
-        self.past_cost = bool(past_cost)
+        self.past_cost = past_cost
         self._nets: dict = {}
 
     @classmethod
     def available_for(cls, module_set) -> bool:
-        return weights_path(module_set.name).exists()
+        """A network serves the catalogue: its own, or the universal one (n_max within the network's)."""
+        return own_weights(module_set) is not None or (weights_path(UNIVERSAL).exists() and module_set.n_max <= 16)
 
     @classmethod
     def train(cls, **kwargs):
@@ -116,40 +129,41 @@ class DQNHeuristic:
         return train(**kwargs)
 
     @classmethod
-    def with_network(cls, net, module_set, past_cost=True) -> "DQNHeuristic":
+    def with_network(cls, net, module_set, config: dict, past_cost=True) -> "DQNHeuristic":
         """A heuristic around a network in memory (training validates with it)."""
         h = cls(past_cost=past_cost)
-        h._nets[module_set.name] = net
+        h._nets[module_set.key] = LoadedNetwork(net, config, module_set)
         return h
 
-    def network(self, module_set):
-        key = module_set.name
+    def weights_for(self, module_set) -> Path:
+        if self.weights:
+            path = _resolve(self.weights)
+        else:
+            path = own_weights(module_set) or weights_path(UNIVERSAL)
+        if not path.exists():
+            raise LookupError(f"no DQN weights for module set {module_set.name} ({path}); train them with "
+                              f"`modsyn train --set {module_set.name} --out DIR` and pass "
+                              f"--heuristic-option weights=DIR/best.pt")
+        return path
+
+    def network(self, module_set) -> LoadedNetwork:
+        key = module_set.key
         if key not in self._nets:
-            path = Path(self.weights) if self.weights else weights_path(module_set.name)
-            if not path.exists():
-                raise LookupError(f"no DQN weights for module set {module_set.name} ({path}); train them with "
-                                  f"`modsyn train --set {module_set.name} --out DIR` and pass "
-                                  f"--heuristic-option weights=DIR/best.pt")
-            self._nets[key] = load_network(path, module_set)[0]
+            path = self.weights_for(module_set)
+            net, record = load_network(path)
+            try:
+                self._nets[key] = LoadedNetwork(net, record["config"], module_set)
+            except ValueError as e:
+                raise ValueError(f"{path}: {e}") from None
         return self._nets[key]
 
     def prepare(self, module_set, task) -> None:
         self.network(module_set)
 
     def q_values(self, arrangement, task) -> np.ndarray:
-        """Masked Q-values (N_T x N_m) of appending each module to `arrangement`, one row per target."""
-        torch = _torch()
-        net = self.network(arrangement.module_set)
-        nt = len(task.targets)
-        with torch.no_grad():
-            a = torch.from_numpy(np.array(arrangement.one_hot)).expand(nt, -1, -1)
-            t = torch.from_numpy(task.target_array.astype(np.float32))
-            g = torch.from_numpy(np.array(task.occupancy())).expand(nt, -1, -1, -1)
-            mask = torch.from_numpy(arrangement.valid_next()).expand(nt, -1)
-            return masked(net(a, t, g), mask).numpy()
+        return self.network(arrangement.module_set).q_values(arrangement, task)
 
     def score(self, parent, children, task) -> np.ndarray:
         q = self.q_values(parent, task).sum(axis=0)  # one batched forward pass serves every child
         past = len(task.targets) * task.cost(parent) if self.past_cost else 0.0
         return np.array([q[c.indices[-1]] for c in children]) - past
-

@@ -1,0 +1,237 @@
+"""The training environment of the universal network: catalogues, scenes, batched rollouts, replay, hindsight.
+
+An episode is one catalogue (a fresh random kit, or the one catalogue being trained for), one scene (the protocol's
+random voxels, or random boxes of any size, thin boards included) and one target; the agent appends modules until the
+robot is complete, and the finished robot is evaluated at the target. Episodes are stored as module sequences with
+the index of their catalogue in a `KitStore`; a transition is rebuilt from them when sampled.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from modsyn.occupancy import encoding_of
+from modsyn.task import Box, Grid, Target, Task, random_task
+
+from .features import FEATURES, KitArrays, masks
+
+GRID_SIZE = 2 * 125  # the two obstacle channels of modsyn.occupancy, flattened
+
+
+# -- catalogues -----------------------------------------------------------------------------------------------------
+class KitStore:
+    """Catalogues as padded arrays in a ring; a kit's slot is reused only after every episode using it is gone (the
+    replay buffer is a ring of the same age order, and the store holds more batches of kits than the buffer)."""
+
+    def __init__(self, capacity: int, size: int):
+        self.capacity, self.size, self.count = capacity, size, 0
+        self.arrays = {
+            "features": np.zeros((capacity, size, FEATURES), dtype=np.float32),
+            "valid": np.zeros((capacity, size), dtype=bool),
+            "follows": np.zeros((capacity, size, size), dtype=bool),
+            "is_base": np.zeros((capacity, size), dtype=bool),
+            "is_end_effector": np.zeros((capacity, size), dtype=bool),
+            "penalty": np.zeros((capacity, size), dtype=np.float32),
+            "n_max": np.zeros(capacity, dtype=np.int64),
+            "torque": np.zeros(capacity, dtype=bool),
+        }
+
+    def add(self, kit: KitArrays) -> int:
+        slot = self.count % self.capacity
+        for f in fields(KitArrays):
+            self.arrays[f.name][slot] = getattr(kit, f.name)
+        self.count += 1
+        return slot
+
+    def gather(self, slots) -> KitArrays:
+        return KitArrays(**{name: a[slots] for name, a in self.arrays.items()})
+
+    def state(self) -> dict:
+        return {f"kit_{k}": v for k, v in self.arrays.items()} | {"kit_count": np.array(self.count)}
+
+    def load(self, d) -> None:
+        for k in self.arrays:
+            self.arrays[k][...] = d[f"kit_{k}"]
+        self.count = int(d["kit_count"])
+
+
+# -- scenes ---------------------------------------------------------------------------------------------------------
+BASE_CLEARANCE = 0.15  # no obstacle within this distance of the base: it would collide in every configuration
+
+
+def random_boxes(rng, count: int, target: np.ndarray) -> tuple[Box, ...]:
+    """Boxes of random sizes in the network's workspace: half of them thin boards (1-5 cm thick) or posts, the rest
+    blocks; none near the base, none holding the target."""
+    boxes: list[Box] = []
+    while len(boxes) < count:
+        size = rng.uniform(0.05, 0.6, 3)
+        if rng.random() < 0.5:
+            size[int(rng.integers(3))] = rng.uniform(0.01, 0.05)
+        center = rng.uniform(-0.75, 0.75, 3)
+        box = Box(center, size)
+        closest = np.clip(np.zeros(3), center - size / 2, center + size / 2)
+        if np.linalg.norm(closest) < BASE_CLEARANCE or np.all(np.abs(target - center) <= size / 2 + 0.02):
+            continue
+        boxes.append(box)
+    return tuple(boxes)
+
+
+def episode_task(rng, n_obstacles: int, boxes_share: float, cfg) -> Task:
+    """One target in a protocol scene (random voxels) or, with probability `boxes_share`, among random boxes."""
+    task = random_task(rng, 1, n_obstacles)
+    if rng.random() < boxes_share:
+        p = task.targets[0].position
+        count = int(rng.integers(0, max(n_obstacles // 2, 1) + 1))
+        task = Task(task.targets, Grid(), random_boxes(rng, count, p))
+    return Task(task.targets, task.grid, task.boxes, w_joints=cfg.w_joints, w_mass=cfg.w_mass,
+                restarts=cfg.ik_restarts)
+
+
+# -- replay ---------------------------------------------------------------------------------------------------------
+class ReplayBuffer:
+    """Episodes as (kit slot, module sequence, target, obstacle encoding, reached)."""
+
+    KEYS = ("kits", "seqs", "lengths", "targets", "grids", "reach")
+
+    def __init__(self, capacity: int, n_max: int):
+        self.kits = np.zeros(capacity, dtype=np.int64)
+        self.seqs = np.full((capacity, n_max), -1, dtype=np.int16)
+        self.lengths = np.zeros(capacity, dtype=np.int16)
+        self.targets = np.zeros((capacity, 6), dtype=np.float32)
+        self.grids = np.zeros((capacity, GRID_SIZE), dtype=np.float16)
+        self.reach = np.zeros(capacity, dtype=np.float32)
+        self.capacity, self.size, self.head = capacity, 0, 0
+
+    def add(self, kit_slot: int, seq, task: Task, reach: float) -> None:
+        i = self.head
+        self.kits[i] = kit_slot
+        self.seqs[i] = -1
+        self.seqs[i, :len(seq)] = seq
+        self.lengths[i] = len(seq)
+        self.targets[i] = task.target_array[0]
+        self.grids[i] = encoding_of(task).reshape(-1)
+        self.reach[i] = reach
+        self.head = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, rng, k):
+        e = rng.integers(0, self.size, k)
+        t = (rng.random(k) * self.lengths[e]).astype(np.int64)  # a uniform step of each chosen episode
+        return e, t
+
+    def state(self) -> dict:
+        return {key: getattr(self, key)[:self.size] for key in self.KEYS} | {"head": np.array(self.head)}
+
+    def load(self, d) -> None:
+        n = len(d["lengths"])
+        for key in self.KEYS:
+            getattr(self, key)[:n] = d[key]
+        self.size, self.head = n, int(d["head"])
+
+
+def sequence_features(kits: KitArrays, seqs: np.ndarray, lengths: np.ndarray, n_max: int) -> np.ndarray:
+    """B x n_max x F: the features of each arrangement's first `lengths` modules, zero rows after."""
+    B = len(seqs)
+    out = np.zeros((B, n_max, FEATURES), dtype=np.float32)
+    steps = np.arange(seqs.shape[1])[None, :]
+    rows, cols = np.nonzero(steps < lengths[:, None])
+    out[rows, cols] = kits.features[rows, seqs[rows, cols]]
+    return out
+
+
+@dataclass
+class Batch:
+    """Network inputs of B states, as tensors."""
+    sequence: object
+    kit: object
+    kit_valid: object
+    torque: object
+    target: object
+    grid: object
+
+    def q(self, net):
+        return net(self.sequence, self.kit, self.kit_valid, self.torque, self.target, self.grid)
+
+
+def used_width(kits: KitArrays) -> int:
+    """Columns of the padded catalogue arrays any of these catalogues uses: scoring the padding is wasted work."""
+    return int(np.flatnonzero(kits.valid.any(0)).max()) + 1
+
+
+def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int) -> Batch:
+    m = used_width(kits)
+    return Batch(torch.from_numpy(sequence_features(kits, seqs, lengths, n_max)),
+                 torch.from_numpy(np.ascontiguousarray(kits.features[:, :m])),
+                 torch.from_numpy(np.ascontiguousarray(kits.valid[:, :m])),
+                 torch.from_numpy(kits.torque.astype(np.float32)),
+                 torch.from_numpy(np.asarray(targets, dtype=np.float32)),
+                 torch.from_numpy(np.asarray(grids, dtype=np.float32).reshape(-1, 2, 5, 5, 5)))
+
+
+def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, torch) -> list[tuple[int, ...]]:
+    """Build one arrangement per (kit, task), all at once, sampling modules from softmax(Q / temperature)."""
+    from .network import masked
+    B = len(tasks)
+    seqs = np.full((B, n_max), -1, dtype=np.int64)
+    lengths = np.zeros(B, dtype=np.int64)
+    done = np.zeros(B, dtype=bool)
+    targets = np.array([t.target_array[0] for t in tasks], dtype=np.float32)
+    grids = np.array([encoding_of(t) for t in tasks])
+    with torch.no_grad():
+        while not done.all():
+            idx = np.flatnonzero(~done)
+            sub = KitArrays(**{f.name: getattr(kits, f.name)[idx] for f in fields(KitArrays)})
+            mask = masks(sub, seqs[idx], lengths[idx])[:, :used_width(sub)]
+            q = make_batch(torch, sub, seqs[idx], lengths[idx], targets[idx], grids[idx], n_max).q(net)
+            logits = masked(q, torch.from_numpy(mask)) / max(temperature, 1e-6)
+            choice = torch.distributions.Categorical(logits=logits).sample().numpy()
+            seqs[idx, lengths[idx]] = choice
+            lengths[idx] += 1
+            finished = sub.is_end_effector[np.arange(len(idx)), choice] | (lengths[idx] >= sub.n_max)
+            done[idx[finished]] = True
+    return [tuple(int(m) for m in s[:n]) for s, n in zip(seqs, lengths)]
+
+
+# -- hindsight ------------------------------------------------------------------------------------------------------
+def inside_obstacle(task: Task, p) -> bool:
+    return any(b.contains(p) for b in task.obstacles)
+
+
+def reached_pose_targets(robot, task, q_list, torque: bool):
+    """Targets the robot provably reaches in `task`'s obstacles: the tip pose at each collision-free (and, with
+    torque limits, not overloaded) configuration whose tip lies outside every obstacle."""
+    from modsyn.chain import within_torque_limits
+    checker = robot.collision_checker_for(task)
+    out = []
+    for q in q_list:
+        if checker.collides(q):
+            continue
+        if torque and not within_torque_limits(robot.gravity_torques(q, task.payload), robot.chain.peak_torque):
+            continue
+        T = robot.fk(q)
+        if inside_obstacle(task, T[:3, 3]):
+            continue
+        out.append((Target(T[:3, 3], T[:3, 2]), q))
+    return out
+
+
+def hindsight_tasks(robot, task, feasible: bool, q_reached, rng, cfg, n_obstacles: int, boxes_share: float,
+                    torque: bool) -> list[Task]:
+    """Single-target tasks that `robot` provably reaches: HER, the pose a failed robot did reach in the episode's
+    own obstacles; and FK augmentation, the tip poses of random joint angles in freshly drawn scenes."""
+    out = []
+    if robot.n_joints == 0:
+        return out
+    if cfg.her and not feasible:
+        out += [Task((t,), task.grid, task.boxes, w_joints=task.w_joints, w_mass=task.w_mass)
+                for t, _ in reached_pose_targets(robot, task, [q_reached], torque)]
+    for _ in range(cfg.fk_targets):
+        q = rng.uniform(robot.chain.lower, robot.chain.upper)
+        tip = robot.fk(q)[:3, 3]
+        scene = episode_task(rng, n_obstacles, boxes_share, cfg)
+        # the scene is drawn for its own target; keep it only where it leaves the tip free
+        probe = Task((Target(tip, [0, 0, 1]),), scene.grid, scene.boxes)
+        out += [Task((t,), probe.grid, probe.boxes, w_joints=task.w_joints, w_mass=task.w_mass)
+                for t, _ in reached_pose_targets(robot, probe, [q], torque)]
+    return out

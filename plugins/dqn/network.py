@@ -1,0 +1,178 @@
+"""The Q-networks and their files.
+
+`OneHotQNetwork` is the paper's (figure 4): the arrangement as n_max one-hot rows over one catalogue, so it serves
+only the catalogue it was trained for. `UniversalQNetwork` takes modules by their features (`features.py`): the state
+is the arrangement as a sequence of module feature vectors padded to n_max, plus a summary of the whole catalogue
+(mean and max of its module embeddings, so the network knows what it could still add); each candidate module is
+scored from its own features. Nothing depends on a module's index or name, so permuting or renaming a catalogue
+permutes the scores with it, and the connection rule stays a mask.
+
+Files: a checkpoint is `NAME.pt` holding tensors and plain numbers only (loaded with `weights_only=True`, so a file
+can never run code) and `NAME.json` beside it with the configuration; anything else is refused by name.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from modsyn.files import atomic_write
+
+from .features import FEATURES
+
+ARCHITECTURES = ("one-hot", "universal")
+OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}  # Task.occupancy (the paper's), modsyn.occupancy (exact overlap)
+
+
+def _torch():
+    import torch
+    return torch
+
+
+def _conv(torch, channels_in: int, channels: int):
+    nn = torch.nn
+    return nn.Sequential(nn.Conv3d(channels_in, channels, 3, padding=1), nn.ReLU(),
+                         nn.Conv3d(channels, channels, 3, stride=2, padding=1), nn.ReLU(), nn.Flatten())
+
+
+def build_network(n_max: int, n_modules: int, grid_shape=(5, 5, 5), hidden=256, channels=16):
+    """The paper's network: Conv3D over the grid, fully connected ReLU layers over [one-hot, target, grid]."""
+    torch = _torch()
+    nn = torch.nn
+
+    class OneHotQNetwork(nn.Module):
+        architecture = "one-hot"
+
+        def __init__(self):
+            super().__init__()
+            self.n_max, self.n_modules, self.grid_shape = n_max, n_modules, tuple(grid_shape)
+            self.conv = _conv(torch, 1, channels)
+            with torch.no_grad():
+                n_conv = self.conv(torch.zeros(1, 1, *grid_shape)).shape[1]
+            self.head = nn.Sequential(
+                nn.Linear(n_max * n_modules + 6 + n_conv, hidden), nn.ReLU(),
+                nn.Linear(hidden, hidden), nn.ReLU(),
+                nn.Linear(hidden, hidden), nn.ReLU(),
+                nn.Linear(hidden, n_modules),
+            )
+
+        def forward(self, arrangement, target, grid):
+            g = self.conv(grid.unsqueeze(1))
+            return self.head(torch.cat([arrangement.flatten(1), target, g], dim=1))
+
+    return OneHotQNetwork()
+
+
+def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channels: int = 16, grid_shape=(5, 5, 5)):
+    torch = _torch()
+    nn = torch.nn
+
+    class UniversalQNetwork(nn.Module):
+        architecture = "universal"
+
+        def __init__(self):
+            super().__init__()
+            self.n_max = n_max
+            self.encode = nn.Sequential(nn.Linear(FEATURES, embed), nn.ReLU(), nn.Linear(embed, embed), nn.ReLU())
+            self.conv = _conv(torch, OBSTACLE_INPUTS["overlap"], channels)
+            with torch.no_grad():
+                n_conv = self.conv(torch.zeros(1, OBSTACLE_INPUTS["overlap"], *grid_shape)).shape[1]
+            # sequence | catalogue mean, max | sums of the sequence's raw features (joints, mass, offsets) | torque
+            # check | target | obstacles
+            n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv
+            self.trunk = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                                       nn.Linear(hidden, hidden), nn.ReLU())
+            # Q(s, m) = w . relu(A h(s) + B e(m) + b): a two-layer scorer of (state, candidate), cheap for many m
+            self.state_to_score = nn.Linear(hidden, hidden // 2)
+            self.module_to_score = nn.Linear(embed, hidden // 2, bias=False)
+            self.score = nn.Linear(hidden // 2, 1)
+
+        def forward(self, sequence, kit, kit_valid, torque, target, grid):
+            """sequence B x n_max x F (zero rows past the arrangement's end), kit B x M x F, kit_valid B x M,
+            torque B, target B x 6, grid B x 2 x 5 x 5 x 5 -> Q B x M (unmasked)."""
+            e_kit = self.encode(kit)
+            valid = kit_valid.unsqueeze(-1).to(e_kit.dtype)
+            count = valid.sum(1).clamp(min=1.0)
+            kit_mean = (e_kit * valid).sum(1) / count
+            kit_max = torch.where(valid > 0, e_kit, torch.full_like(e_kit, -1e4)).max(1).values
+            present = (sequence.abs().sum(-1, keepdim=True) > 0).to(sequence.dtype)
+            e_seq = self.encode(sequence) * present
+            reach = torch.linalg.vector_norm(sequence[..., 5:8], dim=-1).sum(1, keepdim=True)
+            x = torch.cat([e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.unsqueeze(1).float(),
+                           target, self.conv(grid)], dim=1)
+            h = self.state_to_score(self.trunk(x))
+            return self.score(torch.relu(h.unsqueeze(1) + self.module_to_score(e_kit))).squeeze(-1)
+
+    return UniversalQNetwork()
+
+
+def masked(q, mask):
+    """Q-values with invalid modules at -inf: no argmax, softmax or heap can choose them."""
+    torch = _torch()
+    return torch.where(mask, q, torch.full_like(q, -torch.inf))
+
+
+# -- files ----------------------------------------------------------------------------------------------------------
+def save_checkpoint(path: Path, tensors: dict, config: dict, record: dict | None = None) -> None:
+    """`path` (.pt): tensors and plain data only; `path`.json: the configuration (and `record`, e.g. statistics).
+    Both atomic, the .pt last, so a killed run never leaves a .pt whose .json is missing or stale."""
+    import io
+    torch = _torch()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path.with_suffix(".json"), json.dumps({"config": config, **(record or {})}, indent=1,
+                                                       default=float) + "\n")
+    buf = io.BytesIO()
+    torch.save(tensors, buf)
+    atomic_write(path, buf.getvalue())
+
+
+def load_checkpoint(path: Path) -> tuple[dict, dict]:
+    """(tensors, record) of a checkpoint; refuses by name a file that is not one (never unpickles code)."""
+    torch = _torch()
+    path = Path(path)
+    meta = path.with_suffix(".json")
+    try:
+        record = json.loads(meta.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{path}: not a modsyn checkpoint (its configuration {meta.name} is missing)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{meta}: not a modsyn checkpoint configuration ({e})") from None
+    if not isinstance(record, dict) or not isinstance(record.get("config"), dict):
+        raise ValueError(f"{meta}: not a modsyn checkpoint configuration (no `config` object)")
+    try:
+        tensors = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception as e:  # UnpicklingError for anything that is not plain tensors and numbers
+        raise ValueError(f"{path}: not a modsyn checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:200]})") \
+            from None
+    if not isinstance(tensors, dict) or "state_dict" not in tensors:
+        raise ValueError(f"{path}: not a modsyn checkpoint (no `state_dict`)")
+    return tensors, record
+
+
+def network_from_config(cfg: dict):
+    """An untrained network of the architecture a configuration names."""
+    try:
+        arch = cfg.get("architecture", "one-hot")
+        if arch == "universal":
+            return build_universal(int(cfg["n_max"]), int(cfg["embed"]), int(cfg["hidden"]), int(cfg["channels"]))
+        if arch == "one-hot":
+            return build_network(int(cfg["n_max"]), len(cfg["modules"]), tuple(int(g) for g in cfg["grid_shape"]),
+                                 int(cfg["hidden"]), int(cfg["channels"]))
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"checkpoint configuration: bad or missing field {e}") from None
+    raise ValueError(f"checkpoint configuration: architecture {arch!r} is not one of {', '.join(ARCHITECTURES)}")
+
+
+def load_network(path: Path):
+    """(network in eval mode, record) from a checkpoint file."""
+    tensors, record = load_checkpoint(path)
+    net = network_from_config(record["config"])
+    try:
+        net.load_state_dict(tensors["state_dict"])
+    except (RuntimeError, TypeError) as e:
+        raise ValueError(f"{path}: weights do not fit the configured network ({str(e).splitlines()[0][:200]})") \
+            from None
+    net.eval()
+    return net, record
