@@ -6,10 +6,12 @@ voxel that misses a centre: a 2 cm shelf board vanishes, and targets between boa
 keeps every obstacle that meets the workspace, with two channels per voxel:
 
 - `fraction`: the share of the voxel's volume inside obstacles, summed over obstacles and clipped to 1. Exact for
-  boxes (and the grid's own voxels); estimated on a regular sub-grid of `SUBSAMPLES`^3 points for round shapes.
+  axis-aligned boxes (and the grid's own voxels); estimated on a regular sub-grid of `SUBSAMPLES`^3 points for
+  turned boxes, spheres and cylinders.
   Summing makes a box split into two adjoining boxes encode exactly as the whole box.
 - `touched`: 1 where any obstacle overlaps the voxel with positive volume, else 0. A thin board crossing a voxel fills
   8 % of it, which a network can confuse with noise; this channel says plainly that the voxel holds something.
+  Exact for every shape (coal's intersection test).
 
 The grid is the network's (fixed: `NETWORK_GRID`), not the task file's, so every task, whatever its own voxel grid,
 is seen through the same window. Obstacles outside the window are not seen.
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 CHANNELS = ("fraction", "touched")
-SUBSAMPLES = 8  # per axis and voxel, for shapes without a closed-form overlap
+SUBSAMPLES = 12  # per axis and voxel, for shapes without a closed-form overlap
 
 
 @dataclass(frozen=True)
@@ -53,53 +55,47 @@ def _subsample_points(grid: VoxelGrid) -> np.ndarray:
     return grid.lower_corners()[..., None, :] + sub
 
 
-def sphere_fraction(grid: VoxelGrid, center, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    pts = _subsample_points(grid)
-    frac = (np.linalg.norm(pts - np.asarray(center), axis=-1) <= radius).mean(axis=-1)
-    # exact touch test: the voxel's closest point to the centre lies strictly inside the sphere
+def _touches(grid: VoxelGrid, obstacle, voxels) -> np.ndarray:
+    """Exact intersection of each listed voxel with the obstacle's shape (coal), for shapes without closed forms."""
+    import coal
+    shape, s = obstacle.coal(), grid.voxel_size
+    placement = coal.Transform3s(np.asarray(obstacle.rotation, dtype=float), np.asarray(obstacle.center, dtype=float))
+    box = coal.Box(s, s, s)
     lower = grid.lower_corners()
-    closest = np.clip(np.asarray(center), lower, lower + grid.voxel_size)
-    touched = np.linalg.norm(closest - np.asarray(center), axis=-1) < radius
-    return frac, touched
+    out = np.zeros(len(voxels), dtype=bool)
+    for n, v in enumerate(voxels):
+        at = coal.Transform3s(np.eye(3), lower[tuple(v)] + s / 2)
+        result = coal.CollisionResult()
+        out[n] = coal.collide(box, at, shape, placement, coal.CollisionRequest(), result) > 0
+    return out
 
 
-def cylinder_fraction(grid: VoxelGrid, center, axis, radius: float, length: float) -> tuple[np.ndarray, np.ndarray]:
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    pts = _subsample_points(grid) - np.asarray(center)
-    along = pts @ a
-    radial = np.linalg.norm(pts - along[..., None] * a, axis=-1)
-    inside = (np.abs(along) <= length / 2) & (radial <= radius)
-    frac = inside.mean(axis=-1)
-    touched = frac > 0
-    # a cylinder thinner than the sub-grid can slip between its points: test the voxel against the cylinder's
-    # bounding box too, and count those voxels as touched (a conservative 'something is here')
-    ext = np.abs(a) * length / 2 + radius * np.sqrt(np.clip(1 - a ** 2, 0, 1))
-    touched |= box_fraction(grid, np.asarray(center) - ext, np.asarray(center) + ext) > 0
-    return frac, touched
+def shape_fraction(grid: VoxelGrid, obstacle) -> tuple[np.ndarray, np.ndarray]:
+    """(fraction, touched) of any obstacle of the `modsyn.obstacles` interface (`contains`, `aabb`, `coal`):
+    the fraction on a sub-grid of points, the touch test exact. Only voxels meeting its bounding box are tried."""
+    lo, hi = obstacle.aabb()
+    near = np.argwhere(box_fraction(grid, lo, hi) > 0)
+    fraction = np.zeros(grid.shape)
+    touched = np.zeros(grid.shape, dtype=bool)
+    if len(near):
+        pts = _subsample_points(grid)[tuple(near.T)]
+        inside = np.asarray(obstacle.contains(pts.reshape(-1, 3))).reshape(pts.shape[:2])
+        fraction[tuple(near.T)] = inside.mean(axis=-1)
+        touched[tuple(near.T)] = _touches(grid, obstacle, near) | inside.any(axis=-1)
+    return fraction, touched
 
 
 def obstacle_encoding(task, grid: VoxelGrid = NETWORK_GRID) -> np.ndarray:
-    """float32 array (2, *grid.shape): channels `fraction` and `touched` of every obstacle of `task`.
-
-    Reads the task's occupied voxels and boxes, and its spheres and cylinders where the task has them."""
+    """float32 array (2, *grid.shape): channels `fraction` and `touched` of every obstacle of `task`
+    (`task.obstacles`: its occupied voxels, boxes, spheres and cylinders)."""
     fraction = np.zeros(grid.shape)
     touched = np.zeros(grid.shape, dtype=bool)
-    g = task.grid
-    boxes = [(g.origin + np.asarray(v) * g.voxel_size, g.origin + (np.asarray(v) + 1) * g.voxel_size)
-             for v in g.occupied]
-    boxes += [(b.center - b.size / 2, b.center + b.size / 2) for b in task.boxes]
-    for lo, hi in boxes:
-        f = box_fraction(grid, lo, hi)
-        fraction += f
-        touched |= f > 0
-    for s in getattr(task, "spheres", ()):
-        f, t = sphere_fraction(grid, s.center, float(s.radius))
-        fraction += f
-        touched |= t
-    for c in getattr(task, "cylinders", ()):
-        f, t = cylinder_fraction(grid, c.center, getattr(c, "axis", (0.0, 0.0, 1.0)), float(c.radius),
-                                 float(c.length))
+    for o in task.obstacles:
+        if getattr(o, "kind", "box") == "box" and np.allclose(o.rotation, np.eye(3)):
+            f = box_fraction(grid, o.center - o.size / 2, o.center + o.size / 2)
+            t = f > 0
+        else:
+            f, t = shape_fraction(grid, o)
         fraction += f
         touched |= t
     return np.stack([np.clip(fraction, 0.0, 1.0), touched.astype(float)]).astype(np.float32)
