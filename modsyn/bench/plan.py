@@ -29,17 +29,30 @@ class BenchError(ValueError):
 class Method:
     searcher: str
     heuristic: str | None
+    heuristic_options: tuple[tuple[str, str], ...] = ()  # `best-first+dqn[weights=universal]`
 
     @property
     def name(self) -> str:
-        return self.searcher if self.heuristic is None else f"{self.searcher}+{self.heuristic}"
+        if self.heuristic is None:
+            return self.searcher
+        opts = ";".join(f"{k}={v}" for k, v in self.heuristic_options)
+        return f"{self.searcher}+{self.heuristic}" + (f"[{opts}]" if opts else "")
 
     @classmethod
     def parse(cls, text: str) -> "Method":
-        parts = text.strip().split("+")
-        if len(parts) > 2 or not all(parts):
-            raise BenchError(f"method {text!r}: expected SEARCHER+HEURISTIC (best-first+dqn) or SEARCHER (genetic)")
-        return cls(parts[0], parts[1] if len(parts) == 2 else None)
+        text = text.strip()
+        options: tuple = ()
+        if text.endswith("]") and "[" in text:
+            text, _, inner = text[:-1].partition("[")
+            pairs = [p.partition("=") for p in inner.split(";")]
+            if not all(k and eq and v for k, eq, v in pairs):
+                raise BenchError(f"method {text}[{inner}]: heuristic options are [NAME=VALUE;NAME=VALUE]")
+            options = tuple((k.strip(), v.strip()) for k, _, v in pairs)
+        parts = text.split("+")
+        if len(parts) > 2 or not all(parts) or (options and len(parts) < 2):
+            raise BenchError(f"method {text!r}: expected SEARCHER+HEURISTIC (best-first+dqn), "
+                             f"SEARCHER+HEURISTIC[NAME=VALUE] or SEARCHER (genetic)")
+        return cls(parts[0], parts[1] if len(parts) == 2 else None, options)
 
 
 def method_order(name: str) -> tuple:
@@ -184,6 +197,7 @@ def plan(reg, task_files: Sequence[Path], set_names: Sequence[str], methods: Seq
         for set_name, ms_methods in per_set:
             for m in ms_methods:
                 specs.append({"set": set_name, "method": m.name, "searcher": m.searcher, "heuristic": m.heuristic,
+                              **({"heuristic_options": dict(m.heuristic_options)} if m.heuristic_options else {}),
                               "task": f.stem, "task_file": str(f), "task_dict": d, "task_sha256": digest,
                               "budget": budget_dict(budget), "seed": int(seed)})
     return specs, notes

@@ -55,6 +55,15 @@ def machine_info() -> dict:
             "platform_processor": platform.processor(), "python": platform.python_version(), "gpu": gpu}
 
 
+def _option_value(text: str):
+    """A method's heuristic option as the command line reads one: JSON where it parses, else the text."""
+    import json
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
 def _warm_up(ms, stack, heuristic, task) -> float:
     """Load imports, network weights and compiled CasADi functions outside the budget, so that the first run of
     each worker process is timed like the others; returns the seconds it took."""
@@ -86,8 +95,10 @@ def run_one(spec: dict) -> dict:
     heuristic = None
     if spec["heuristic"]:
         # kept per process: a learned heuristic loads its network once, not once per run
-        key = (spec["set"], spec["heuristic"])
-        heuristic = _worker["heuristics"].get(key) or reg.heuristic(spec["heuristic"])
+        options = spec.get("heuristic_options", {})
+        key = (spec["set"], spec["method"])
+        heuristic = _worker["heuristics"].get(key) or reg.heuristic(
+            spec["heuristic"], **{k: _option_value(v) for k, v in options.items()})
         _worker["heuristics"][key] = heuristic
     searcher = reg.searcher(spec["searcher"])
     warm_key = (spec["set"], spec["method"])

@@ -20,7 +20,8 @@ Warn = Callable[[str], None]
 
 
 def run_path(out: Path, spec: dict) -> Path:
-    return Path(out) / "runs" / spec["set"] / spec["method"] / f"{spec['task']}.json"
+    set_dir = Path(spec["set"]).stem if Path(spec["set"]).suffix in (".json", ".yaml", ".yml") else spec["set"]
+    return Path(out) / "runs" / set_dir / spec["method"] / f"{spec['task']}.json"
 
 
 def write_run(out: Path, record: dict) -> Path:

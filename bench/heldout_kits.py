@@ -1,0 +1,73 @@
+"""The catalogues the universal network is benchmarked on and never trained on (`bench/catalogues/`).
+
+- `kit-heldout-9001.json`: `modsyn.synthetic.random_kit` drawn with seed 9001. Training draws its kits from seed 0's
+  stream and validates on seed [2020, 1]'s, so this kit is fresh.
+- `handmade-6dof.json`: parts unlike hebi-11, written by hand: a 0.12 m pedestal mount, a heavy shoulder actuator
+  (1.4 kg, 60 Nm, +-2.8 rad, 8 cm tall) and a light wrist actuator (0.45 kg, 9 Nm, +-2.0 rad); round links of 0.30,
+  0.45 and 0.60 m with an 8 cm offset, one of them turned by -pi/2; a 90 degree elbow; a 0.35 kg gripper 0.12 m long.
+  Torque limits checked.
+
+`python bench/heldout_kits.py` rewrites both files; the same code always gives the same catalogues.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from modsyn import hebi
+from modsyn.module import Joint, Module, Origin, Shape
+from modsyn.moduleset import ModuleSet
+from modsyn.synthetic import random_kit
+
+FOLDER = Path(__file__).parent / "catalogues"
+HELDOUT_SEED = 9001
+
+
+def _actuator(name, mass, torque, limit, height, side):
+    inertia = mass * side ** 2 / 6
+    return Module(name, "actuator", (hebi.MOUNT, hebi.LINK_END), hebi.FLANGE, Origin((0, 0, height)), mass,
+                  (0, 0, height / 2), (inertia,) * 3 + (0, 0, 0), Joint(-limit, limit, torque),
+                  (Shape("box", (side, side, height * 0.9), Origin((0, 0, height / 2))),),
+                  f"{mass} kg, {torque} Nm, +-{limit} rad")
+
+
+def _link(name, length, twist, offset=0.08, radius=0.025, per_metre=0.9):
+    mass = per_metre * length + 0.15
+    rod = mass * length ** 2 / 12
+    return Module(name, "link", (hebi.FLANGE,), hebi.LINK_END, Origin((length, 0, offset), (twist, 0, 0)), mass,
+                  (length / 2, 0, offset / 2), (0, rod, rod, 0, 0, 0), None,
+                  (Shape("cylinder", (radius, length - 2 * radius), Origin((length / 2, 0, offset / 2),
+                                                                           (0, math.pi / 2, 0))),),
+                  f"round link {length} m, offset {offset} m, twist {twist:.3f}")
+
+
+def handmade() -> ModuleSet:
+    pedestal = Module("pedestal", "base", (), hebi.MOUNT, Origin((0, 0, 0.12)), 0.0,
+                      shapes=(), description="0.12 m pedestal, first joint axis +z")
+    side_mount = Module("wall-mount", "base", (), hebi.MOUNT, Origin((0, 0, 0), (0, math.pi / 2, 0)),
+                        description="wall mount, first joint axis +x")
+    elbow = Module("elbow-90", "bracket", (hebi.FLANGE,), hebi.LINK_END, Origin((0, -0.06, 0.07), (math.pi / 2, 0, 0)),
+                   0.25, (0, -0.03, 0.035), (1e-4,) * 3 + (0, 0, 0), None,
+                   (Shape("box", (0.05, 0.05, 0.06), Origin((0, -0.03, 0.035))),), "90 degree elbow")
+    gripper = hebi.tool("gripper", 0.35, 0.12, 0.03)
+    return ModuleSet("handmade-6dof", [
+        pedestal, side_mount,
+        _actuator("shoulder-60", 1.4, 60.0, 2.8, 0.08, 0.11),
+        _actuator("wrist-9", 0.45, 9.0, 2.0, 0.04, 0.06),
+        _link("round-0.30", 0.30, 0.0), _link("round-0.45", 0.45, 0.0), _link("round-0.60-turned", 0.60, -math.pi / 2),
+        elbow, gripper,
+    ], description="hand-written kit unlike hebi-11 (bench/heldout_kits.py)", checks=("torque",))
+
+
+def heldout_kit() -> ModuleSet:
+    kit = random_kit(np.random.default_rng(HELDOUT_SEED), f"kit-heldout-{HELDOUT_SEED}")
+    return kit
+
+
+if __name__ == "__main__":
+    FOLDER.mkdir(exist_ok=True)
+    for ms in (heldout_kit(), handmade()):
+        ms.save(FOLDER / f"{ms.name}.json")
+        print(FOLDER / f"{ms.name}.json", len(ms), "modules:", ", ".join(ms.names), "checks:", ms.checks)
