@@ -5,11 +5,14 @@ The chain is not baked in: the fixed transforms F[0..J] and the joint bounds are
 joints is padded with identity transforms and joints bounded to [0, 0].
 
 Layout of one problem's parameter column `P` (see `problem_params`):
-    F (12 (J+1): rotation column-major, then translation) | target (16: p, n, R column-major, w_rot) | lower (J)
-    | upper (J) | w_axis (1) | body radius (J+1) | body active (J+1) | obstacles (17 B, see `obstacle_params`)
+    F (12 (J+1): rotation column-major, then translation) | target (10: p, n, x, w_x) | lower (J) | upper (J)
+    | w_axis (1) | body radius (J+1) | body active (J+1) | obstacles (17 B, see `obstacle_params`)
 
-The pose residual is [p_EE - p; w_axis (n_EE - n); w_rot vec(R_EE - R)]: a position + axis target has w_rot = 0, a
-full-pose target w_axis = 0 (|R_EE - R|_F = 2 sqrt(2) sin(theta / 2), theta the geodesic angle to the target).
+The pose residual is [p_EE - p; w_axis (n_EE - n); w_x (x_EE - x)], n and x the z and x axes of the tool frame: a
+position + axis target has w_x = 0; a full-pose target has w_axis = w_x = w_rot, and the two axes fix the rotation
+(the residual's norm is w_rot 2 sin(theta / 2) sqrt(2 - u_x^2 - u_z^2), theta the geodesic angle to the target and u
+the axis of the error rotation). Three rows more than the position + axis form instead of nine: the pose-only step
+is the one every evaluation runs.
 """
 from __future__ import annotations
 
@@ -28,7 +31,7 @@ import numpy as np
 POINTS_PER_BODY = 2   # collision points along each body's segment (IK-time approximation; coal decides after)
 LAMBDA0 = 1e-2        # initial Levenberg-Marquardt damping
 FAR = 1e3             # centre of padding obstacles
-TARGET = 16           # p, n, R (column-major), w_rot
+TARGET = 10           # p, n, x axis, w_x
 OBSTACLE = 17         # centre, R (column-major), half-extents, rounding, cylinder flag
 
 
@@ -53,13 +56,13 @@ def obstacle_params(o) -> np.ndarray:
 
 
 def target_rows(targets, w_rot: float) -> np.ndarray:
-    """N_T x 16 target block of `Target` values (orientation and w_rot zero for position + axis targets)."""
+    """N_T x 10 target block of `Target` values (x axis and w_x zero for position + axis targets)."""
     rows = np.zeros((len(targets), TARGET))
     for i, t in enumerate(targets):
         rows[i, :6] = t.vector
         if t.orientation is not None:
-            rows[i, 6:15] = t.orientation.reshape(-1, order="F")
-            rows[i, 15] = w_rot
+            rows[i, 6:9] = t.orientation[:, 0]
+            rows[i, 9] = w_rot
     return rows
 
 
@@ -99,8 +102,7 @@ def _forward(q, F, j_max):
 def _pose_residual(q, F, target, w_axis, j_max):
     frames, (R, t) = _forward(q, F, j_max)
     n = R[:, 2]
-    R_target = ca.reshape(target[6:15], 3, 3)
-    return ca.vertcat(t - target[:3], w_axis * (n - target[3:6]), target[15] * ca.vec(R - R_target)), frames, (R, t)
+    return ca.vertcat(t - target[:3], w_axis * (n - target[3:6]), target[9] * (R[:, 0] - target[6:9])), frames, (R, t)
 
 
 def _collision_residual(frames, tip, F, radius, active, boxes, j_max):
@@ -191,7 +193,7 @@ def pack_fixed(fixed, j_max: int) -> np.ndarray:
 def problem_params(fixed, lower, upper, targets, j_max: int, boxes=(), n_boxes: int = 0, w_axis: float = 0.1,
                    radius=None) -> np.ndarray:
     """Parameter columns, one per target (n_params x N_T). `targets`: rows of [p, n] (position + axis) or of the
-    16-wide block of `target_rows`; `boxes`: obstacles of any kind (`modsyn.obstacles`)."""
+    10-wide block of `target_rows`; `boxes`: obstacles of any kind (`modsyn.obstacles`)."""
     n = len(fixed) - 1
     targets = np.atleast_2d(np.asarray(targets, dtype=float))
     if targets.shape[1] == 6:
@@ -217,7 +219,8 @@ def problem_params(fixed, lower, upper, targets, j_max: int, boxes=(), n_boxes: 
     col[o:o + OBSTACLE * n_boxes] = bx
     P = np.repeat(col[:, None], len(targets), axis=1)
     P[12 * (j_max + 1):12 * (j_max + 1) + TARGET] = targets.T
-    P[w_col, targets[:, 15] != 0] = 0.0  # a full-pose target's rotation residual holds its axis too
+    full = targets[:, 9] != 0
+    P[w_col, full] = targets[full, 9]  # a full-pose target weighs both its axes alike
     return P
 
 

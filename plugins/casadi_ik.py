@@ -3,7 +3,7 @@
 All targets x restarts of a robot are solved in batched CasADi calls (of at most CHUNK_COLUMNS restarts each, the
 clock checked between them when a deadline is given):
 1. Levenberg-Marquardt on the pose residual [p_EE - p; w_n (n_EE - n)] (for a full-pose target, [p_EE - p;
-   w_r vec(R_EE - R)]: `modsyn.casadi_chain`) from random joint angles, joint limits as
+   w_r (n_EE - n); w_r (x_EE - x)]: `modsyn.casadi_chain`) from random joint angles, joint limits as
    bounds (projected steps); every few iterations, per target, the pose-reached restarts are checked exactly
    (pinocchio FK + coal) in order of error and the first one free of collision wins; solved targets stop iterating;
 2. targets whose pose solutions all collide get a second batched LM whose residual adds interpenetration depths of
@@ -188,7 +188,7 @@ class CasadiIK(Configurable):
 
     @staticmethod
     def _w_rot(task) -> float:
-        return task.eps_p / (2 * np.sqrt(2) * np.sin(task.eps_r / 2))  # so does a tolerance-sized rotation error
+        return task.eps_p / (2 * np.sin(task.eps_r / 2))  # so does a tolerance-sized rotation error (at least)
 
     @staticmethod
     def _run(jm, nb, collisions, iterations, X) -> np.ndarray:
