@@ -276,6 +276,28 @@ class Task:
     def with_targets(self, targets) -> "Task":
         return replace(self, targets=tuple(targets))
 
+    def in_base_frame(self) -> "Task":
+        """The same task seen from the robot's base: targets and obstacles expressed in the base frame, base None
+        (itself when the base is the origin). For what knows only robots at the origin (a heuristic trained there):
+        the occupied voxels become turned boxes in an empty grid."""
+        if self.base is None:
+            return self
+        cached = self.__dict__.get("_in_base_frame")
+        if cached is not None:
+            return cached
+        R, t = self.base[:3, :3], self.base[:3, 3]
+        local = lambda p: R.T @ (np.asarray(p, dtype=float) - t)  # noqa: E731
+        targets = [Target(local(g.position), R.T @ g.axis, None if g.orientation is None else R.T @ g.orientation)
+                   for g in self.targets]
+        voxels = tuple(self.grid.voxel_box(v) for v in self.grid.occupied)
+        boxes = tuple(Box(local(b.center), b.size, R.T @ b.rotation) for b in voxels + self.boxes)
+        spheres = tuple(Sphere(local(o.center), o.radius) for o in self.spheres)
+        cylinders = tuple(Cylinder(local(o.center), o.radius, o.length, R.T @ o.axis) for o in self.cylinders)
+        out = replace(self, targets=tuple(targets), grid=Grid(self.grid.origin, self.grid.voxel_size, self.grid.shape),
+                      boxes=boxes, spheres=spheres, cylinders=cylinders, base=None)
+        self.__dict__["_in_base_frame"] = out
+        return out
+
     # -- files -----------------------------------------------------------------------------------------------------
     KEYS = {"name", "module_set", "targets", "obstacles", "tolerance", "weights", "payload", "restarts", "base",
             "checks"}

@@ -272,3 +272,31 @@ def test_robot_at_a_base_pose_behind_a_wall_collides_there_not_at_the_origin(heb
     assert not _urdf_collides_with_box(path, ev.targets[0].joint_angles, wall_c, wall_s)
     from dataclasses import replace
     assert not ik_stack.evaluate(a, replace(task, base=None)).feasible
+
+
+def test_task_in_base_frame_is_the_same_task_seen_from_the_base(hebi11):
+    """A robot at the origin in `task.in_base_frame()` meets the same errors and collisions as the robot at the
+    base in `task`, configuration by configuration."""
+    from modsyn import Box, Grid, Target, Task
+    from modsyn.obstacles import Cylinder, Sphere
+    a = Arrangement.parse(hebi11, "base-up > X5-9 > link-0.50 > X5-9 > link-0.25-twist > X5-9 > tool")
+    B = _pose(_Ry(0.4) @ np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]]), (0.3, -0.2, 0.1))
+    placed, origin = Robot(a, B), Robot(a)
+    rng = np.random.default_rng(4)
+    targets = []
+    for _ in range(3):
+        T = placed.fk(rng.uniform(-math.pi, math.pi, 3))
+        targets.append(Target(T[:3, 3], orientation=T[:3, :3]))
+    task = Task(tuple(targets), Grid(occupied=((3, 2, 2), (2, 3, 3))), (Box((0.5, 0.5, 0.0), (0.1, 0.3, 0.2)),),
+                base=B, spheres=(Sphere((0.2, 0.4, 0.3), 0.1),), cylinders=(Cylinder((0.0, -0.5, 0.2), 0.05, 0.5),))
+    local = task.in_base_frame()
+    assert local.base is None and len(local.obstacles) == len(task.obstacles) == 5
+    assert local.in_base_frame() is local and task.in_base_frame() is local
+    far, near = placed.collision_checker(task.obstacles), origin.collision_checker(local.obstacles)
+    hits = 0
+    for q in rng.uniform(-math.pi, math.pi, (200, 3)):
+        for t, tl in zip(task.targets, local.targets):
+            np.testing.assert_allclose(t.errors(placed.fk(q)), tl.errors(origin.fk(q)), atol=1e-12)
+        assert far.collides(q) == near.collides(q)
+        hits += far.collides(q)
+    assert 0 < hits < 200
