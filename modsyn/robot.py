@@ -266,14 +266,3 @@ class CollisionChecker:
         pin.computeDistances(self.model, self.data, self.geometry_model, self.geometry_data, np.asarray(q, float))
         d = min(r.min_distance for r in self.geometry_data.distanceResults)
         return max(0.0, -float(d))
-
-    def colliding_pairs(self, q) -> list[tuple[str, str]]:
-        pin.computeCollisions(self.model, self.data, self.geometry_model, self.geometry_data,
-                              np.asarray(q, dtype=float), False)
-        names = [o.name for o in self.geometry_model.geometryObjects]
-        out = []
-        for k, res in enumerate(self.geometry_data.collisionResults):
-            if res.isCollision():
-                p = self.geometry_model.collisionPairs[k]
-                out.append((names[p.first], names[p.second]))
-        return out

@@ -11,6 +11,7 @@ marked as such.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable
@@ -29,9 +30,11 @@ class Budget:
     seconds: float | None = None
     evaluations: int | None = None
     first: bool = False  # end at the first feasible robot: for time-to-first studies, where later work is waste
+    # end when the best robot is proven optimal (gap 0); with no other limit, run until then
+    prove: bool = False
 
     def __post_init__(self):
-        if self.seconds is None and self.evaluations is None:
+        if self.seconds is None and self.evaluations is None and not self.prove:
             raise ValueError("a search budget needs a time limit and/or a number of evaluations")
         if self.seconds is not None and not self.seconds > 0:
             raise ValueError(f"time limit must be positive, got {self.seconds}")
@@ -77,6 +80,12 @@ class SearchContext:
         self.stats: dict = {}  # searcher-specific counts (e.g. pruned candidates), reported in result.json
         self.best: Evaluation | None = None
         self.best_infeasible: Evaluation | None = None
+        # a certified lower bound on the cost of every feasible robot not yet evaluated, kept by searchers that can
+        # (every arrangement cheaper than it has been evaluated infeasible or ruled out by a necessary check)
+        self.lower_bound: float | None = None
+        self.floor: float | None = None  # the bound any search starts from (set by `search()`)
+        self.bound_history: list[tuple[float, int, float]] = []  # (seconds, evaluations, bound) as it rises
+        self.proven: tuple[float, int] | None = None  # (seconds, evaluations) when the gap first closed
         self._t0 = time.perf_counter()
         self.stopped_by = "exhausted"
 
@@ -94,7 +103,22 @@ class SearchContext:
         if b.first and self.best is not None:
             self.stopped_by = "first"
             return True
+        if b.prove and self.gap() == 0.0:
+            self.stopped_by = "proven"
+            return True
         return False
+
+    def bound(self) -> float | None:
+        """The certified lower bound on the cheapest feasible cost: the searcher's or the root's (`floor`),
+        whichever is higher, capped by the best found."""
+        lb = max((b for b in (self.lower_bound, self.floor) if b is not None), default=None)
+        if self.best is not None:
+            lb = self.best.cost if lb is None else min(lb, self.best.cost)
+        return lb
+
+    def gap(self) -> float | None:
+        """(best - bound) / bound, 0 when the best is proven optimal; None without a feasible robot or a bound."""
+        return optimality_gap(None if self.best is None else self.best.cost, self.bound())
 
     def evaluate(self, arrangement: Arrangement) -> Evaluation:
         """Evaluate a complete robot; an arrangement already evaluated is answered from the cache, uncounted."""
@@ -140,9 +164,18 @@ class SearchResult:
     history: list[Event]                # every improvement of the best feasible cost
     evaluations: int
     seconds: float
-    stopped_by: str                     # time | evaluations | first | exhausted (the searcher had nothing left to try)
+    stopped_by: str                     # time | evaluations | first | proven | exhausted (nothing left to try)
     heuristic_calls: int = 0
     stats: dict = field(default_factory=dict)
+    # certified lower bound on the cheapest feasible cost (relative to the evaluators' verdict): inf when the search
+    # ruled out every arrangement, None when nothing bounds it (e.g. negative cost weights)
+    lower_bound: float | None = None
+    bound_history: list = field(default_factory=list)
+    proven: tuple[float, int] | None = None
+
+    @property
+    def gap(self) -> float | None:
+        return optimality_gap(None if self.best is None else self.best.cost, self.lower_bound)
 
     @property
     def feasible(self) -> bool:
@@ -169,8 +202,23 @@ class SearchResult:
             "heuristic_calls": self.heuristic_calls,
             "seconds": self.seconds,
             "stopped_by": self.stopped_by,
+            # JSON has no infinity: a search that ruled out every arrangement says so instead
+            "lower_bound": self.lower_bound if self.lower_bound is not None and math.isfinite(self.lower_bound)
+            else None,
+            "gap": self.gap,
+            **({"proven_infeasible": True} if self.lower_bound == math.inf else {}),
+            "proven": None if self.proven is None else {"seconds": self.proven[0], "evaluations": self.proven[1]},
+            "bound_history": [[t, n, b if math.isfinite(b) else None] for t, n, b in self.bound_history],
             **({"stats": self.stats} if self.stats else {}),
         }
+
+
+def optimality_gap(best: float | None, bound: float | None) -> float | None:
+    """(best - bound) / bound: how much cheaper than the best a feasible robot could still be, relative to the
+    bound; 0 when the best is proven optimal, None without a feasible robot or a positive bound."""
+    if best is None or bound is None or not bound > 0:
+        return None
+    return max(0.0, (best - bound) / bound) if best - bound > 1e-9 * max(1.0, abs(best)) else 0.0
 
 
 def search(task: Task, module_set: ModuleSet, searcher, evaluator: EvaluatorStack, heuristic, budget: Budget,
@@ -180,14 +228,34 @@ def search(task: Task, module_set: ModuleSet, searcher, evaluator: EvaluatorStac
     for part in [*evaluator.evaluators, heuristic]:
         if isinstance(part, Prepares):
             part.prepare(module_set, task)
+    floor = None
+    if task.w_joints >= 0 and task.w_mass >= 0:
+        from .bounds import Pruner
+        floor = Pruner(task, module_set).root_bound()
     ctx = SearchContext(task, module_set, evaluator, heuristic, budget, seed, on_event)
+    ctx.floor = floor
     try:
         for _ in searcher.run(ctx):
+            _note_bound(ctx)
             if on_progress:
                 on_progress(ctx)
             if ctx.out_of_budget():
                 break
     except BudgetExhausted:
         pass
+    _note_bound(ctx)
     return SearchResult(ctx.best, None if ctx.best else ctx.best_infeasible, ctx.history, ctx.evaluations,
-                        ctx.elapsed(), ctx.stopped_by, ctx.heuristic_calls, ctx.stats)
+                        ctx.elapsed(), ctx.stopped_by, ctx.heuristic_calls, ctx.stats, ctx.bound(),
+                        ctx.bound_history, ctx.proven)
+
+
+def _note_bound(ctx: SearchContext) -> None:
+    """Record the bound when it has risen by 0.1 % (or closed the gap), and when the gap first closed."""
+    b = ctx.bound()
+    if b is None:
+        return
+    last = ctx.bound_history[-1][2] if ctx.bound_history else None
+    if last is None or b > last + 1e-3 * abs(last) or (b > last and ctx.gap() == 0.0):
+        ctx.bound_history.append((ctx.elapsed(), ctx.evaluations, b))
+    if ctx.proven is None and ctx.gap() == 0.0:
+        ctx.proven = (ctx.elapsed(), ctx.evaluations)
