@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from modsyn.interfaces import Option
 from modsyn.occupancy import encoding_of
 
 from .features import KitArrays, module_features
@@ -107,14 +108,16 @@ class DQNHeuristic:
     name = "dqn"
     description = "learned Q-values of adding each module (UVFA + HER), summed over targets (eq. 11)"
     options = {
-        "weights": (None, "checkpoint path or shipped name (default: the set's own weights, else `universal`)"),
-        "past_cost": (True, "add the cost already paid, so h estimates the final objective at every depth"),
+        "weights": Option(None, str, "checkpoint path or shipped name (default: the set's own weights, else "
+                                     "`universal`)"),
+        "past_cost": Option(True, bool, "add the cost already paid, so h estimates the final objective at every "
+                                        "depth"),
     }
 
     def __init__(self, registry=None, weights=None, past_cost=True):
         if not isinstance(past_cost, bool):
             raise ValueError(f"dqn option past_cost: expected true or false, got {past_cost!r}")
-        self.weights = weights
+        self.weights = None if weights is None else str(weights)
         self.past_cost = past_cost
         self._nets: dict = {}
 
