@@ -371,7 +371,7 @@ class ProgressLine:
 @main.command("search")
 @click.argument("task_file", type=click.Path())
 @click.option("--set", "set_name", help="module set name or catalogue file (default: the task file's module_set)")
-@click.option("--searcher", default="best-first", show_default=True, help="searcher plugin")
+@click.option("--searcher", default="anytime", show_default=True, help="searcher plugin")
 @click.option("--heuristic", help="heuristic plugin (default: dqn where trained weights exist, else ha-nlp)")
 @click.option("--evaluator", "evaluators", multiple=True,
               help="evaluator plugin, repeatable, in order (default: casadi-ik, plus torque for torque sets)")

@@ -1,43 +1,310 @@
-"""`best-first`: Algorithm 1 of the paper. The open set is keyed by the heuristic h (highest first); a popped complete
-robot is evaluated, a popped partial one is expanded and all its children are scored by the heuristic in one call."""
+"""`best-first`: Algorithm 1 of the paper; `anytime`: bounded best-first that goes on improving and proving.
+
+`best-first`: the open set is keyed by the heuristic h (highest first); a popped complete robot is evaluated, a popped
+partial one is expanded and all its children are scored by the heuristic in one call. Every open node also carries a
+lower bound on the cost of its cheapest completion that can pass the necessary checks (`modsyn.bounds.Pruner`), so
+the least bound over the open set is a certified lower bound on the cheapest feasible cost, reported as
+`ctx.lower_bound`. With `bound=true` (bounded best-first) nodes that fail a check are never pushed, and once a
+feasible robot of cost c* is known no node whose bound reaches c* is pushed or expanded: none of its completions
+could improve on c*. Before the first feasible robot only the checks prune, so the order of everything else, and the
+robots evaluated up to the first, stay those of Algorithm 1.
+
+`anytime` (the default of `modsyn search`): bounded best-first, which goes on after the first feasible robot with
+the incumbent's cost as the bound; the least bound over its open set is the reported lower bound. Other sources of
+robots can take turns with it after the first robot, one evaluation each (`improve`, `*_share`):
+- `neighbours`: arrangements one edit from the incumbent (drop a module or two adjacent ones, swap one module for
+  another), then two (a drop and a swap), that are cheaper, pass the checks and are not yet evaluated, ranked by the
+  heuristic before any evaluation; a better robot starts a new neighbourhood;
+- `frontier`: the bounded best-first open set (with `restart`, a fresh one from the root at every better robot);
+- `sweep`: the pruned exhaustive order (cheapest completion bound first) under the incumbent's cost. Its least open
+  key is a bound that rises steadily; when the bound meets the incumbent's cost the search ends, proven (gap 0).
+  `prove=true` (`modsyn search --prove`) adds it with 4 evaluations per turn.
+Measured on 10 protocol sets (seed 101, hebi-11, 20 s; docs/search.md): bounded best-first alone had the lowest best
+cost at 5, 10 and 20 s; taking turns with the neighbourhood or the sweep cost it best-cost early on (the sweep raised
+the bound: mean gap 48% against 58% at 20 s), hence the default.
+"""
 from __future__ import annotations
 
 import heapq
 import itertools
+import math
+
+import numpy as np
 
 from modsyn.arrangement import Arrangement
+from modsyn.bounds import CHECKS, Pruner
 from modsyn.hookspecs import hookimpl
-from modsyn.interfaces import Configurable
+from modsyn.interfaces import Configurable, Option, at_least
+
+# a node whose bound is within this of the incumbent's cost cannot improve on it (bounds carry rounding of 1e-12)
+TOL = 1e-9
+IMPROVERS = ("neighbours", "frontier", "sweep")
+
+
+class Frontier:
+    """The heuristic-ordered open set, with the bound of every open node kept beside it (lazily deleted)."""
+
+    def __init__(self, ctx, pruner: Pruner, prune: bool, counts: dict):
+        self.ctx, self.pruner, self.prune, self.counts = ctx, pruner, prune, counts
+        self.order = itertools.count()  # ties pop first-in first-out, so equal h values keep a deterministic order
+        root = Arrangement(ctx.module_set)
+        self.heap = [(0.0, next(self.order), root, pruner.root_bound())]
+        self.bounds = [(self.heap[0][3], self.heap[0][1])]
+        self.closed: set[int] = set()
+
+    def incumbent(self) -> float:
+        return self.ctx.best.cost if self.ctx.best is not None else math.inf
+
+    def lower_bound(self) -> float:
+        """Least bound over the open nodes: every cheaper arrangement has been evaluated or ruled out."""
+        while self.bounds and self.bounds[0][1] in self.closed:
+            heapq.heappop(self.bounds)
+        return self.bounds[0][0] if self.bounds else math.inf
+
+    def __bool__(self) -> bool:
+        return bool(self.heap)
+
+    def step(self):
+        """Pop one node and evaluate or expand it; returns the evaluation, or None after an expansion (or when a
+        node was dropped). A budget that runs out inside leaves the node open, so the bound stays certified."""
+        _, order, node, bound = heapq.heappop(self.heap)
+        if self.prune and bound >= self.incumbent() - TOL:
+            self.counts["incumbent"] += 1
+            self.closed.add(order)
+            return None
+        if node.complete:
+            ev = self.ctx.evaluate(node)
+            self.closed.add(order)
+            return ev
+        kids, bounds = [], []
+        for child, _, b, why in self.pruner.expand(node):
+            if self.prune:
+                if why is not None:
+                    self.counts[why] += 1
+                    continue
+                if b >= self.incumbent() - TOL:
+                    self.counts["incumbent"] += 1
+                    continue
+            kids.append(child)
+            bounds.append(b)
+        if kids:
+            h = self.ctx.score(node, kids)
+            for child, value, b in zip(kids, h, bounds):
+                k = next(self.order)
+                heapq.heappush(self.heap, (-float(value), k, child, b))
+                heapq.heappush(self.bounds, (b, k))
+        self.closed.add(order)
+        return None
+
+
+class Sweep:
+    """The pruned exhaustive order under the incumbent: complete robots leave in order of cost, so the least open key
+    is a lower bound that only rises."""
+
+    def __init__(self, ctx, pruner: Pruner):
+        self.ctx, self.pruner = ctx, pruner
+        self.heap = [(0.0, 0, (), Arrangement(ctx.module_set))]
+
+    def lower_bound(self) -> float:
+        return self.heap[0][0] if self.heap else math.inf
+
+    def step(self, max_expansions: int = 200):
+        """Expand until a complete robot is due, then evaluate it; None when only expansions happened."""
+        for _ in range(max_expansions):
+            if not self.heap:
+                return None
+            c_star = self.ctx.best.cost if self.ctx.best is not None else math.inf
+            if self.heap[0][0] >= c_star - TOL:
+                self.heap.clear()  # everything left costs at least c*: the incumbent is optimal
+                return None
+            key, length, idx, node = self.heap[0]
+            if node.complete:
+                ev = self.ctx.evaluate(node)  # popped only once evaluated: the bound stays certified
+                heapq.heappop(self.heap)
+                return ev
+            heapq.heappop(self.heap)
+            for child, cost, b, why in self.pruner.expand(node):
+                if why is None and b < c_star - TOL:
+                    # a hair below the bound: its sums run in another order than the completions' own costs
+                    k = cost if child.complete else b - 1e-12
+                    heapq.heappush(self.heap, (k, len(child), child.indices, child))
+        return None
+
+
+def neighbours(incumbent: Arrangement, pruner: Pruner, ctx, edits: int = 1) -> list[Arrangement]:
+    """Arrangements cheaper than the incumbent that are valid, pass the necessary checks, are not yet evaluated and
+    lie `edits` edits from it: 1, drop one module or two adjacent ones, or swap one module for another; 2, a drop and
+    a swap together."""
+    ms, idx = incumbent.module_set, incumbent.indices
+    c_star = ctx.task.cost(incumbent)
+    n = len(idx)
+    drops = {idx[:k] + idx[k + w:] for k in range(1, n - 1) for w in (1, 2)}
+
+    def swaps(seq):
+        return {seq[:k] + (m,) + seq[k + 1:] for k in range(len(seq)) for m in range(len(ms)) if m != seq[k]}
+
+    found = drops | swaps(idx) if edits == 1 else {s for d in drops for s in swaps(d)}
+    out = []
+    for seq in sorted(found):
+        if not seq or len(seq) > ms.n_max:
+            continue
+        try:
+            a = Arrangement(ms, seq)
+        except ValueError:
+            continue
+        if not a.complete or a in ctx.cache or ctx.task.cost(a) >= c_star - TOL or pruner.reason(a) is not None:
+            continue
+        out.append(a)
+    return out
+
+
+def rank(ctx, candidates: list[Arrangement]) -> list[Arrangement]:
+    """Candidates by the heuristic's score of their last module (one call per distinct parent), best first; ties by
+    cost, then catalogue order."""
+    by_parent: dict[tuple, list[Arrangement]] = {}
+    for a in candidates:
+        by_parent.setdefault(a.indices[:-1], []).append(a)
+    scored = []
+    for parent, kids in by_parent.items():
+        h = ctx.score(Arrangement(ctx.module_set, parent), kids)
+        scored.extend((-float(v), ctx.task.cost(a), a.indices, a) for a, v in zip(kids, h))
+    scored.sort(key=lambda t: t[:3])
+    return [t[3] for t in scored]
+
+
+def _improvers(v) -> str | None:
+    parts = [p.strip() for p in v.split(",") if p.strip()]
+    if not parts or set(parts) - set(IMPROVERS):
+        return f"must be a comma-separated list of {', '.join(IMPROVERS)}"
+    return None
 
 
 class BestFirst(Configurable):
     name = "best-first"
     description = "best-first search over the module tree (Algorithm 1), guided by a heuristic plugin"
-    options = {}
+    options = {"bound": Option(False, bool, "bounded best-first: drop nodes that fail a necessary check or cannot "
+                                            "beat the incumbent's cost")}
 
-    def __init__(self, registry=None):
-        pass
+    def __init__(self, registry=None, *, bound):
+        self.bound = bound
+
+    def _setup(self, ctx):
+        if ctx.heuristic is None:
+            raise ValueError(f"{self.name} search needs a heuristic (e.g. none, ha-nlp, dqn)")
+        margin = getattr(ctx.evaluator.get("torque"), "margin", 1.0)
+        pruner = Pruner(ctx.task, ctx.module_set, ctx.evaluator.names, margin)
+        counts = {c: 0 for c in (*CHECKS, "incumbent")}
+        if self.bound:
+            ctx.stats["pruned_nodes"] = counts  # the same dict, so the counts stay current while the search runs
+        return pruner, counts
 
     def run(self, ctx):
-        if ctx.heuristic is None:
-            raise ValueError("best-first search needs a heuristic (e.g. none, ha-nlp, dqn)")
-        order = itertools.count()  # ties pop first-in first-out, so equal h values keep a deterministic order
-        # the module tree gives every arrangement one parent, so nothing is pushed twice
-        open_set = [(0.0, next(order), Arrangement(ctx.module_set))]
-        while open_set:
-            _, _, node = heapq.heappop(open_set)
-            if node.complete:
-                ctx.evaluate(node)
-                yield node
+        pruner, counts = self._setup(ctx)
+        frontier = Frontier(ctx, pruner, self.bound, counts)
+        while frontier:
+            ctx.lower_bound = frontier.lower_bound()
+            ev = frontier.step()
+            ctx.lower_bound = frontier.lower_bound()
+            if ev is not None:
+                yield ev
+            elif self.bound:
+                yield None  # pruning asks the budget too
+
+
+class Anytime(BestFirst):
+    name = "anytime"
+    description = ("bounded best-first to the first robot, then the incumbent's neighbourhood, best-first and a "
+                   "cost-ordered sweep take turns; reports a certified lower bound and proves optimality")
+    options = {
+        "improve": Option("frontier", str, "sources of robots after the first, taking turns: any of neighbours, "
+                                           "frontier, sweep", _improvers),
+        "restart": Option(False, bool, "restart the best-first open set from the root at every better robot"),
+        "frontier_share": Option(1, int, "evaluations the best-first open set takes per turn", at_least(1)),
+        "sweep_share": Option(1, int, "evaluations the sweep takes per turn (more: the bound rises sooner)",
+                              at_least(1)),
+        "prove": Option(False, bool, "add the sweep, with at least 4 evaluations per turn, to close the gap sooner"),
+    }
+
+    def __init__(self, registry=None, *, improve, restart, frontier_share, sweep_share, prove):
+        super().__init__(registry, bound=True)
+        parts = [p.strip() for p in improve.split(",") if p.strip()] + (["sweep"] if prove else [])
+        self.improve = tuple(p for p in IMPROVERS if p in parts)
+        self.restart = restart
+        self.frontier_share = frontier_share
+        self.sweep_share = max(sweep_share, 4) if prove else sweep_share
+        self.prove = prove
+
+    def run(self, ctx):
+        pruner, counts = self._setup(ctx)
+        # one list so that a restarted open set replaces the old one everywhere
+        frontier = [Frontier(ctx, pruner, True, counts)]
+        sweep = Sweep(ctx, pruner) if "sweep" in self.improve else None
+        ctx.stats["neighbourhoods"] = 0
+        ctx.stats["restarts"] = 0
+        best_bound = [-math.inf]
+
+        def publish():
+            # a bound certified once stays certified (what was ruled out stays ruled out), so keep the highest
+            lb = frontier[0].lower_bound()
+            if sweep is not None:
+                lb = max(lb, sweep.lower_bound())
+            best_bound[0] = max(best_bound[0], lb)
+            ctx.lower_bound = best_bound[0]
+
+        # up to the first feasible robot: bounded best-first, the order of Algorithm 1
+        while frontier[0] and ctx.best is None:
+            publish()
+            ev = frontier[0].step()
+            publish()
+            yield ev
+        if ctx.best is None:
+            return
+        queue, centre, edits = [], None, 1
+        share = {"neighbours": 1, "frontier": self.frontier_share, "sweep": self.sweep_share}
+        turns = [p for p in self.improve for _ in range(share[p])]
+        available = {"neighbours": lambda: bool(queue), "frontier": lambda: bool(frontier[0]),
+                     "sweep": lambda: sweep is not None and bool(sweep.heap)}
+        for turn in itertools.cycle(range(len(turns))):
+            c_star = ctx.best.cost
+            publish()
+            if ctx.lower_bound >= c_star - TOL:
+                return  # proven: nothing cheaper can be feasible
+            if centre is not ctx.best:
+                centre, edits = ctx.best, 1
+                if "neighbours" in self.improve:
+                    queue = rank(ctx, neighbours(centre.arrangement, pruner, ctx, 1))[::-1]  # best last
+                    ctx.stats["neighbourhoods"] += 1
+                if self.restart and "frontier" in self.improve:
+                    frontier[0] = Frontier(ctx, pruner, True, counts)
+                    ctx.stats["restarts"] += 1
+            while queue and (queue[-1] in ctx.cache or ctx.task.cost(queue[-1]) >= c_star - TOL):
+                queue.pop()
+            if not queue and edits == 1 and "neighbours" in self.improve:
+                edits = 2  # the single edits failed: try the pairs
+                queue = rank(ctx, neighbours(centre.arrangement, pruner, ctx, 2))[::-1]
                 continue
-            children = node.children()
-            if not children:
+            if not any(available[p]() for p in self.improve):
+                return  # every source is exhausted
+            part = turns[turn]
+            if not available[part]():
                 continue
-            h = ctx.score(node, children)
-            for child, value in zip(children, h):
-                heapq.heappush(open_set, (-float(value), next(order), child))
+            ev = None
+            if part == "neighbours":
+                ev = ctx.evaluate(queue[-1])
+                queue.pop()
+            elif part == "frontier":
+                while frontier[0] and ev is None:
+                    ev = frontier[0].step()
+                    if ev is None:
+                        publish()
+                        yield None
+            else:
+                ev = sweep.step()
+            publish()
+            yield ev
 
 
 @hookimpl
 def modsyn_searchers():
-    return [BestFirst]
+    return [BestFirst, Anytime]
+

@@ -37,7 +37,8 @@ def prefixes(a: Arrangement):
 def searchers():
     reg = registry()
     return [("best-first", {}, "none"), ("best-first", {"bound": True}, "ha-nlp"), ("anytime", {}, "ha-nlp"),
-            ("anytime", {}, "none"), ("exhaustive", {}, None), ("genetic", {"population": 8}, None)], reg
+            ("anytime", {"improve": "neighbours,frontier,sweep", "restart": True}, "none"), ("exhaustive", {}, None),
+            ("genetic", {"population": 8}, None)], reg
 
 
 # -- the dynamic programming over the connection rule, against the enumeration ---------------------------------------
@@ -112,8 +113,10 @@ def test_the_bound_is_certified_at_every_budget(name):
 @pytest.mark.parametrize("name", TASK_NAMES)
 def test_anytime_exhausts_a_small_task_with_gap_zero(name):
     ms, task, optimum, evaluations = st.small_task(name)
-    for heuristic in ("none", "ha-nlp"):
-        result, _ = run(name, registry().searcher("anytime"), heuristic, Budget(evaluations=len(evaluations)))
+    for heuristic, opts in (("none", {}), ("ha-nlp", {}), ("ha-nlp", {"improve": "neighbours,frontier,sweep"}),
+                            ("none", {"prove": True})):
+        searcher = registry().searcher("anytime", **opts)
+        result, _ = run(name, searcher, heuristic, Budget(evaluations=len(evaluations)))
         assert result.best.cost == pytest.approx(optimum, abs=1e-12)
         assert result.stopped_by == "exhausted"
         assert result.gap == 0.0 and result.lower_bound == pytest.approx(optimum, abs=1e-12)
