@@ -27,7 +27,8 @@ witness reaches it with zero error; the witness arrangement and its joint angles
 
 The robot's surroundings stay free: no obstacle comes within `base_keepout(module_set)` of the base (the farthest
 point of any base and the module mounted on it, plus 6 cm), so no arm is rejected for its first body. Scenes are
-anchored within 0.85 m of the base, so that they lie mostly in the protocol's grid, [-0.625, 0.625]^3.
+anchored within about 0.65 m of the base and the floor spans the grid's footprint, so that the obstacles lie mostly
+in the protocol's grid, [-0.625, 0.625]^3 (docs/workcells.md gives the measured fractions).
 """
 from __future__ import annotations
 
@@ -98,21 +99,16 @@ def torque_checked(module_set) -> bool:
     return "torque" in getattr(module_set, "checks", ())
 
 
-def _corners(shape) -> np.ndarray:
-    t, d = shape.type, shape.dims
-    half = {"box": lambda: np.asarray(d[:3]) / 2, "sphere": lambda: np.full(3, d[0]),
-            "cylinder": lambda: np.array([d[0], d[0], d[1] / 2]),
-            "capsule": lambda: np.array([d[0], d[0], d[1] / 2 + d[0]])}[t]()
-    return np.array([[sx, sy, sz, 1.0] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * np.append(half, 1.0)
-
-
 def base_keepout(module_set) -> float:
-    """Radius about the base that obstacles stay out of: every base and every module that may be mounted on it."""
+    """Radius about the base that obstacles stay out of: every base with every module that may be mounted on it."""
     ms, r = module_set, 0.0
     for b in np.flatnonzero(ms.is_base):
         for s in np.flatnonzero(ms.follows[b]):
             for ps in Chain.of(Arrangement(ms, (int(b), int(s)))).shapes:
-                r = max(r, float(np.max(np.linalg.norm((ps.pose @ _corners(ps.shape).T)[:3], axis=0))))
+                d = ps.shape.dims  # the radius of a sphere about the shape's centre that holds it
+                half = {"box": np.asarray(d[:3]) / 2, "sphere": np.full(3, d[0])}.get(
+                    ps.shape.type, np.array([d[0], d[0], d[1] / 2 + (d[0] if ps.shape.type == "capsule" else 0)]))
+                r = max(r, float(np.linalg.norm(ps.pose[:3, 3]) + np.linalg.norm(half)))
     return r + CLEARANCE + 0.05
 
 
@@ -251,7 +247,7 @@ def _floor(par: _Params) -> tuple[float, list[Box]]:
     if not par("floor", lambda: True):
         return -math.inf, []
     z = par.u("floor_height", -0.6, -0.45)
-    return z, [Box((0.0, 0.0, z - 0.01), (1.6, 1.6, 0.02))]
+    return z, [Box((0.0, 0.0, z - 0.01), (1.25, 1.25, 0.02))]
 
 
 def _cone(par: _Params, default: float) -> float:
@@ -278,13 +274,16 @@ def _shelf(rng, arm: _Arm, n, par: _Params, keepout):
     f = _Frame(par)
     z_floor, obstacles = _floor(par)
     boards = int(par("boards", lambda: int(rng.integers(2, 5))))
-    depth, width, t = par.u("depth", 0.25, 0.4), par.u("width", 0.6, 1.0), 0.02
+    depth, width, t = par.u("depth", 0.25, 0.35), par.u("width", 0.6, 1.0), 0.02
     gaps = [float(g) for g in par("gaps", lambda: [float(g) for g in rng.uniform(0.22, 0.38, boards - 1)])]
     cone = _cone(par, 25.0)
     along, lat, z = f.coords(arm.p)
-    anchors = np.flatnonzero((arm.n @ f.d >= cone) & (along >= 0.4) & (along <= 0.8) & (np.abs(lat) <= 0.35)
+    anchors = np.flatnonzero((arm.n @ f.d >= cone) & (along >= 0.35) & (along <= 0.6) & (np.abs(lat) <= 0.3)
                              & (z >= max(z_floor + 0.08, -0.45)) & (z <= 0.5))
-    if boards < 2 or len(gaps) != boards - 1 or min(gaps) < 0.12 or not len(anchors):
+    if boards < 2 or len(gaps) != boards - 1 or min(gaps) < 0.12:
+        raise ValueError(f"workcell parameters boards, gaps: at least 2 boards and boards - 1 gaps of at least "
+                         f"0.12 m, got {boards} and {gaps}")
+    if not len(anchors):
         return None
     a = rng.choice(anchors)
     front = par.note("front", along[a] - rng.uniform(0.04, depth - 0.04))
@@ -292,7 +291,7 @@ def _shelf(rng, arm: _Arm, n, par: _Params, keepout):
     bay = int(rng.integers(boards - 1))
     z0 = z[a] - rng.uniform(0.05, gaps[bay] - 0.05) - sum(gaps[:bay])
     heights = par.note("heights", [float(h) for h in z0 + np.concatenate([[0.0], np.cumsum(gaps)])])
-    if front < 0.25 or heights[0] < z_floor + t / 2 or heights[-1] > 0.8:
+    if front < 0.25 or heights[0] < z_floor + t / 2 or heights[-1] > 0.6:
         return None
     bottom, top = (z_floor if math.isfinite(z_floor) else heights[0] - t / 2), heights[-1] + t / 2
     mid = (bottom + top) / 2
@@ -311,10 +310,10 @@ def _shelf(rng, arm: _Arm, n, par: _Params, keepout):
 def _table(rng, arm: _Arm, n, par: _Params, keepout):
     f = _Frame(par)
     z_floor, obstacles = _floor(par)
-    depth, width, thick = par.u("depth", 0.4, 0.7), par.u("width", 0.7, 1.2), par.u("thickness", 0.02, 0.04)
+    depth, width, thick = par.u("depth", 0.4, 0.6), par.u("width", 0.7, 1.1), par.u("thickness", 0.02, 0.04)
     cone = _cone(par, 20.0)
     along, lat, z = f.coords(arm.p)
-    anchors = np.flatnonzero((arm.n[:, 2] <= -cone) & (along >= 0.4) & (along <= 0.75) & (np.abs(lat) <= 0.4)
+    anchors = np.flatnonzero((arm.n[:, 2] <= -cone) & (along >= 0.35) & (along <= 0.6) & (np.abs(lat) <= 0.35)
                              & (z >= z_floor + 0.35) & (z <= 0.25))
     if not len(anchors):
         return None
@@ -358,9 +357,10 @@ def _table(rng, arm: _Arm, n, par: _Params, keepout):
 def _bins(rng, arm: _Arm, n, par: _Params, keepout):
     f = _Frame(par)
     z_floor, obstacles = _floor(par)
-    count, wall, cone = int(par("bins", lambda: int(rng.integers(1, 4)))), par.u("wall", 0.01, 0.02), _cone(par, 30.0)
+    count = int(par("bins", lambda: int(rng.integers(min(3, math.ceil(n / 5)), 4))))  # about 5 targets fit in a bin
+    wall, cone = par.u("wall", 0.01, 0.02), _cone(par, 30.0)
     along, lat, z = f.coords(arm.p)
-    region = (arm.n[:, 2] <= -cone) & (along >= 0.35) & (along <= 0.8) & (np.abs(lat) <= 0.6) & \
+    region = (arm.n[:, 2] <= -cone) & (along >= 0.3) & (along <= 0.6) & (np.abs(lat) <= 0.45) & \
         (z >= z_floor + 0.3) & (z <= 0.2)
     bins, zb = [], None  # (along, lateral, size along, size lateral, height), all on one stand at height zb
     for _ in range(count * 20):
@@ -368,11 +368,11 @@ def _bins(rng, arm: _Arm, n, par: _Params, keepout):
         if len(bins) == count or not len(idx):
             break
         a = rng.choice(idx)
-        sa, sl, h = rng.uniform(0.22, 0.4), rng.uniform(0.22, 0.4), rng.uniform(0.12, 0.25)
+        sa, sl, h = rng.uniform(0.24, 0.38), rng.uniform(0.24, 0.38), rng.uniform(0.12, 0.25)
         base = zb if zb is not None else z[a] - rng.uniform(wall + 0.03, h - 0.03)
         ca = along[a] + rng.uniform(-1, 1) * (sa / 2 - wall - 0.04)
         cl = lat[a] + rng.uniform(-1, 1) * (sl / 2 - wall - 0.04)
-        if base + wall + 0.03 <= z[a] <= base + h - 0.03 and ca - sa / 2 >= 0.3 and \
+        if base + wall + 0.03 <= z[a] <= base + h - 0.03 and ca - sa / 2 >= 0.25 and \
                 all(abs(ca - b[0]) >= (sa + b[2]) / 2 + 0.03 or abs(cl - b[1]) >= (sl + b[3]) / 2 + 0.03 for b in bins):
             bins.append((float(ca), float(cl), float(sa), float(sl), float(h)))
             zb = base
@@ -401,7 +401,10 @@ def _bins(rng, arm: _Arm, n, par: _Params, keepout):
         return want
     chosen = []
     for b in bins:  # a target in every bin first, then anywhere in the bins
-        chosen += arm.pick(rng, in_bins([b]), obstacles, min(max(1, n // len(bins)), n - len(chosen)), chosen)
+        got = arm.pick(rng, in_bins([b]), obstacles, min(max(1, n // len(bins)), n - len(chosen)), chosen)
+        if not got:
+            return None
+        chosen += got
     return obstacles, chosen + arm.pick(rng, in_bins(bins), obstacles, n - len(chosen), chosen)
 
 
