@@ -464,19 +464,21 @@ def _random_shape(rng, centre, thin: float, rounded: float):
 
 
 def _random_boxes(rng, arm: _Arm, n, par: _Params, keepout):
-    count, thin = int(par("boxes", lambda: int(rng.integers(3, 9)))), float(par("thin", lambda: 0.35))
+    count, thin = int(par("boxes", lambda: int(rng.integers(4, 11)))), float(par("thin", lambda: 0.35))
     rounded = float(par("rounded", lambda: 0.3))
     chosen = arm.pick(rng, lambda p, nrm: np.all(np.abs(p) <= 0.9, axis=1) &
                       (np.linalg.norm(p, axis=1) >= keepout + 0.1), [], n)
     if len(chosen) < n:
         return None
     obstacles: list = []
-    for _ in range(count):  # each near a target, where the witness arm is not
-        for _ in range(30):
+    for _ in range(count):  # mostly near a target, where the witness arm is not
+        for _ in range(40):
             u = rng.normal(size=3)
-            c = np.clip(arm.p[rng.choice(chosen)] + u / np.linalg.norm(u) * rng.uniform(0.05, 0.3), -0.6, 0.6)
+            c = np.clip(arm.p[rng.choice(chosen)] + u / np.linalg.norm(u) * rng.uniform(0.05, 0.3), -0.6, 0.6) \
+                if rng.random() < 0.7 else rng.uniform(-0.6, 0.6, 3)
             if _place(arm, chosen, keepout, obstacles, [], [_random_shape(rng, c, thin, rounded)]):
                 break
+    par.note("placed", len(obstacles))
     return obstacles, chosen
 
 
