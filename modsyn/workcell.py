@@ -23,7 +23,7 @@ checker), its tip lies outside every grown obstacle, and, where the catalogue de
 (`"torque" in module_set.checks`), every static joint torque is within its limit. Obstacles added after the targets
 (objects, random boxes) must pass the same test against every target chosen. A target is the exact FK pose, so the
 witness reaches it with zero error; the witness arrangement and its joint angles per target come with the task
-(`Workcell.witness`) and are written next to each task file (`set-000.witness.json`), for anyone to re-check.
+(`Workcell.witness`) and are written beside each task file (`witnesses/set-000.json`), for anyone to re-check.
 
 The robot's surroundings stay free: no obstacle comes within `base_keepout(module_set)` of the base (the farthest
 point of any base and the module mounted on it, plus 6 cm), so no arm is rejected for its first body. Scenes are
@@ -87,8 +87,9 @@ class Workcell:
 
 
 def witness_path(task_path: str | Path) -> Path:
+    """Where the witness of a task file is: in a subfolder, so that the folder's own files are all task files."""
     p = Path(task_path)
-    return p.with_name(p.stem + ".witness.json")
+    return p.parent / "witnesses" / p.name
 
 
 def load_witness(task_path: str | Path, module_set) -> Witness:
@@ -148,7 +149,8 @@ class _Arm:
 
     def extend(self, q) -> None:
         T = np.array([self.robot.fk(qi, self._data) for qi in q]).reshape(-1, 4, 4)
-        self.q, self.p, self.n = np.vstack([self.q, q]), np.vstack([self.p, T[:, :3, 3]]), np.vstack([self.n, T[:, :3, 2]])
+        self.q = np.vstack([self.q, q])
+        self.p, self.n = np.vstack([self.p, T[:, :3, 3]]), np.vstack([self.n, T[:, :3, 2]])
 
     def sound(self, i: int) -> bool:
         """Free of self-collision and within torque limits (cached: it does not depend on the scene)."""
@@ -500,7 +502,8 @@ def build_workcell(family: str, rng: np.random.Generator, module_set, n_targets:
     builder, allowed = FAMILIES[family]
     unknown = sorted(set(params) - allowed)
     if unknown:
-        raise ValueError(f"workcell {family}: unknown parameter {unknown[0]} (parameters: {', '.join(sorted(allowed))})")
+        raise ValueError(f"workcell {family}: unknown parameter {unknown[0]} "
+                         f"(parameters: {', '.join(sorted(allowed))})")
     if n_targets < 1:
         raise ValueError(f"workcell {family}: n_targets must be >= 1, got {n_targets}")
     torque, keepout = torque_checked(module_set), base_keepout(module_set)
@@ -550,13 +553,13 @@ def set_rng(family: str, seed: int, index: int) -> np.random.Generator:
 
 def generate_workcell_files(outdir: str | Path, family: str, seed: int, count: int, module_set, n_targets: int = 10,
                             **params) -> list[Path]:
-    """Write `count` task files `set-000.json` ... and their witnesses `set-000.witness.json`; same seed, same files."""
+    """Write `count` task files `set-000.json` ... and their witnesses `witnesses/set-000.json`; same seed, same files."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
     for i in range(count):
-        wc = build_workcell(family, set_rng(family, seed, i), module_set, n_targets, name=f"{family}-seed{seed}-set{i:03d}",
-                            **params)
+        wc = build_workcell(family, set_rng(family, seed, i), module_set, n_targets,
+                            name=f"{family}-seed{seed}-set{i:03d}", **params)
         path = outdir / f"set-{i:03d}.json"
         wc.task.save(path)
         save_data_file({**wc.witness_dict(), "seed": seed, "index": i}, witness_path(path))

@@ -24,6 +24,10 @@ FAMILIES = ["shelf", "table", "bins", "wall", "random-boxes"]
 CLEARANCE = 0.01  # what the module docstring promises between the witness (and every target) and every obstacle
 
 
+def witness_file(task_path: Path) -> Path:
+    return task_path.parent / "witnesses" / task_path.name  # where docs/workcells.md says it is
+
+
 def run(*args):
     return CliRunner().invoke(main, [str(a) for a in args])
 
@@ -106,10 +110,18 @@ def test_same_seed_same_files_other_seed_other_files(family, hebi11, tmp_path, s
     again = generate_workcell_files(tmp_path / "again", family, 11, 2, hebi11, n_targets=4)
     for a, b in zip(first, again):
         assert a.read_bytes() == b.read_bytes()
-        assert workcell.witness_path(a).read_bytes() == workcell.witness_path(b).read_bytes()
+        assert witness_file(a).read_bytes() == witness_file(b).read_bytes()
     [other] = generate_workcell_files(tmp_path / "other", family, 12, 1, hebi11, n_targets=4)
     assert json.loads(other.read_text())["targets"] != json.loads(first[0].read_text())["targets"]
     assert first[0].read_bytes() != first[1].read_bytes()  # sets of one seed differ from each other
+
+
+def test_a_workcell_folder_holds_only_task_files(sets):
+    """`modsyn bench --sets DIR` takes every file of DIR as a task: the witnesses are not among them."""
+    from modsyn.bench.plan import task_files_in
+    ms, paths = sets["table", "hebi-11"]
+    assert task_files_in(paths[0].parent) == paths
+    assert all(Task.load(p) for p in paths)
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -145,7 +157,7 @@ def test_the_base_and_its_first_module_touch_no_obstacle(family, sets, tmp_path)
 def _witness_check(path: Path, ms, tmp_path: Path):
     """The recorded witness at its joint angles reaches every target of the file, within limits, free of self- and
     obstacle collision with the promised clearance, and (for torque catalogues) within every actuator's torque."""
-    w = json.loads(path.with_name(path.stem + ".witness.json").read_text())
+    w = json.loads(witness_file(path).read_text())
     task = json.loads(path.read_text())
     assert w["module_set"] == ms.name and len(w["joint_angles"]) == len(task["targets"])
     urdf = Robot(Arrangement.parse(ms, w["arrangement"])).export_urdf(tmp_path / f"{path.stem}.urdf")
@@ -181,7 +193,7 @@ def test_targets_suit_their_family(sets):
     targets point down inside a bin; read from the scene recorded beside each file."""
     for family in ("shelf", "table", "bins"):
         for path in sets[family, "hebi-11"][1] + sets[family, "hebi-16-torque"][1]:
-            scene = json.loads(path.with_name(path.stem + ".witness.json").read_text())["scene"]
+            scene = json.loads(witness_file(path).read_text())["scene"]
             yaw = math.radians(scene["yaw"])
             d, l = np.array([math.cos(yaw), math.sin(yaw), 0.0]), np.array([-math.sin(yaw), math.cos(yaw), 0.0])
             for t in json.loads(path.read_text())["targets"]:
