@@ -177,7 +177,7 @@ class Shape:
     def from_dict(cls, d, where: str = "shape") -> "Shape":
         d = mapping(d, where, {"type", "size", "radius", "length", "origin"})
         t = d.get("type")
-        if t not in cls.DIMS:
+        if not isinstance(t, str) or t not in cls.DIMS:
             raise FieldError(f"{where}.type", f"expected one of {', '.join(cls.DIMS)}, got {_show(t)}")
         keys = {"box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length"),
                 "capsule": ("radius", "length")}[t]

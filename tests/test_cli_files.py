@@ -89,8 +89,6 @@ def test_search_and_export_take_a_catalogue_file(tmp_path, kit, hebi11, rng):
     assert run("export", "hrdf", out, "--out", tmp_path / "arm2.hrdf", "--set", kit.with_suffix(".yaml")).exit_code == 0
 
 
-@pytest.mark.xfail(strict=True, reason="modsyn/bench keys its run directories on the --set text; with a path that "
-                                        "must become the catalogue's name (ms.name), the path kept for loading")
 def test_bench_takes_a_catalogue_file(tmp_path, kit):
     out = tmp_path / "b"
     res = run("bench", "--set", kit, "--methods", "best-first+none", "--generate", 3, 1, "--budget", 20,
