@@ -87,6 +87,7 @@ class LoadedNetwork:
     def q_values(self, arrangement, task) -> np.ndarray:
         """Masked Q-values (N_T x N_m) of appending each module to `arrangement`, one row per target."""
         torch = _torch()
+        task = task.in_base_frame()  # the networks were trained with the base at the origin
         nt = len(task.targets)
         t = torch.from_numpy(task.target_array.astype(np.float32))
         mask = torch.from_numpy(arrangement.valid_next()).expand(nt, -1)
