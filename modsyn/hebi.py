@@ -2,14 +2,15 @@
 and builders of modules from them.
 
 The shipped catalogues `hebi-11.json` and `hebi-16-torque.json` (package `modsyn_module_sets`) are written by
-`python -m modsyn.hebi`; the HRDF importer builds a user's kit with the same builders, and users assembling their own
-HEBI inventory in Python call them directly.
+`python -m modsyn.hebi module_sets`; the HRDF importer builds a user's kit with the same builders, and users
+assembling their own HEBI inventory in Python call them directly.
 """
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
+from .files import save_data_file
 from .module import Joint, Module, Origin, Shape
 from .moduleset import ModuleSet
 
@@ -132,17 +133,16 @@ def hebi_16_torque() -> ModuleSet:
                      checks=("torque",))
 
 
-def write_catalogues(folder: Path | None = None) -> None:
-    if folder is None:
-        import modsyn_module_sets
-        folder = Path(modsyn_module_sets.__file__).parent
+def write_catalogues(folder: str | Path) -> None:
+    """Write hebi-11.json and hebi-16-torque.json (which extends hebi-11 and holds only its own modules)."""
+    folder = Path(folder)
     hebi_11().save(folder / "hebi-11.json")
     full = hebi_16_torque().to_dict()
-    n11 = len(hebi_11())
     full["extends"] = "hebi-11"
-    full["modules"] = full["modules"][n11:]
-    (folder / "hebi-16-torque.json").write_text(__import__("json").dumps(full, indent=2) + "\n")
+    full["modules"] = full["modules"][len(hebi_11()):]
+    save_data_file(full, folder / "hebi-16-torque.json")
 
 
-if __name__ == "__main__":
-    write_catalogues()
+if __name__ == "__main__":  # python -m modsyn.hebi module_sets: the core knows no catalogue package's folder
+    import sys
+    write_catalogues(sys.argv[1] if len(sys.argv) > 1 else ".")

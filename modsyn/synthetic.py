@@ -4,8 +4,9 @@ HEBI-like and unlike parts, for training and testing a heuristic on catalogues i
 `synthetic(n)` always holds the 16 fixed parts (3 base mounts, the six X-series actuators X5-1 ... X8-16, the six X5
 brackets, a tool) and fills the other n - 16 types with X5 tube links: extensions evenly spaced from 0.10 to 0.50 m
 (rounded to the millimetre), each straight and twisted by pi/2, straight first. Nothing is random, so the same n always
-gives the same catalogue; the actuators' torque limits are checked (the name ends in `-torque`, which makes the torque
-evaluator part of the default stack). The shipped `synthetic-30-torque` is written by `python -m modsyn.synthetic`.
+gives the same catalogue; the actuators' torque limits are checked (declared in its data, `checks: [torque]`, which
+puts the torque evaluator in the default stack). The shipped `synthetic-30-torque` is written by
+`python -m modsyn.synthetic 30 module_sets`.
 """
 from __future__ import annotations
 
@@ -162,15 +163,8 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX) 
                                  round(_uniform(rng, "tool_length"), 3)))
     order = rng.permutation(len(modules))  # catalogue order carries no meaning
     torque = rng.random() < 1 / 3
-    return _module_set(name, [modules[i] for i in order], n_max, torque)
-
-
-def _module_set(name, modules, n_max, torque: bool) -> ModuleSet:
     description = "random kit (modsyn.synthetic.random_kit)" + ("; torque limits checked" if torque else "")
-    try:
-        return ModuleSet(name, modules, n_max, description, checks=("torque",) if torque else ())
-    except TypeError:  # a ModuleSet without declared checks
-        return ModuleSet(name + ("-torque" if torque else ""), modules, n_max, description)
+    return ModuleSet(name, [modules[i] for i in order], n_max, description, checks=("torque",) if torque else ())
 
 
 if __name__ == "__main__":

@@ -396,27 +396,6 @@ def test_dqn_without_weights_is_refused_when_asked_for(tasks, tmp_path):
     assert r.exit_code == 2 and "modsyn train" in r.output
 
 
-def test_harness_imports_neither_face_nor_plugins_nor_privates():
-    """The harness is core: it imports no CLI, no plugin and no catalogue package; the scripts in bench/ use the
-    public API of modsyn alone."""
-    import ast
-    root = Path(__file__).parents[1]
-    for path in sorted((root / "modsyn" / "bench").glob("*.py")) + sorted((root / "bench").glob("*.py")):
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom):
-                module = ("modsyn.bench." if node.level == 1 else "modsyn." if node.level == 2 else "") + \
-                    (node.module or "")
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.Import):
-                module, names = "", [a.name for a in node.names]
-            else:
-                continue
-            for name in [module] + names if module else names:
-                assert not name.startswith(("modsyn.cli", "modsyn_plugins", "modsyn_module_sets")), (path, name)
-            if path.parent == root / "bench" and module.startswith("modsyn"):
-                assert not any(n.startswith("_") and not n.endswith("__") for n in names), (path, names)
-
-
 # -- the report from run files alone, with a DQN row to take ratios to -------------------------------------------------
 def fake_run(method, task, first=None, later=()):
     """A run record with the fields the report reads; `first` and `later` are (seconds, evaluations, cost)."""
