@@ -165,4 +165,4 @@ def default_evaluators(module_set, task=None) -> list[str]:
     """The evaluator stack a catalogue's hardware needs: reach (IK) always, then the checks its data declares
     (`ModuleSet.checks`, e.g. `["torque"]` where the actuators' peak torques must be respected), then those the task
     asks for (`Task.checks`, e.g. a CoBRA task's joint torque constraint)."""
-    return list(dict.fromkeys(["casadi-ik", *module_set.checks, *getattr(task, "checks", ())]))
+    return list(dict.fromkeys(["casadi-ik", *module_set.checks, *(task.checks if task is not None else ())]))

@@ -341,5 +341,3 @@ def atomic_write(path, data: bytes | str) -> None:
             pass
         raise
 
-
-write_atomic = atomic_write  # the earlier name, still used by modsyn/bench.py

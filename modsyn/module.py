@@ -7,7 +7,7 @@ rotates everything distal to it. All geometric and inertial quantities of a modu
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np

@@ -91,7 +91,7 @@ def obstacle_encoding(task, grid: VoxelGrid = NETWORK_GRID) -> np.ndarray:
     fraction = np.zeros(grid.shape)
     touched = np.zeros(grid.shape, dtype=bool)
     for o in task.obstacles:
-        if getattr(o, "kind", "box") == "box" and np.allclose(o.rotation, np.eye(3)):
+        if o.kind == "box" and np.allclose(o.rotation, np.eye(3)):
             f = box_fraction(grid, o.center - o.size / 2, o.center + o.size / 2)
             t = f > 0
         else:

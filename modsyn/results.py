@@ -72,5 +72,5 @@ def write_result(out: Path, evaluation, extra: dict, task=None) -> Path:
     d.update(extra)
     # allow_nan=False: a non-finite number is a bug to surface, not `Infinity` in a file that is then no JSON
     atomic_write(out / "result.json", json.dumps(d, indent=2, default=json_default, allow_nan=False) + "\n")
-    atomic_write(out / "robot.urdf", Robot(evaluation.arrangement, getattr(task, "base", None)).urdf())
+    atomic_write(out / "robot.urdf", Robot(evaluation.arrangement, task.base if task is not None else None).urdf())
     return out / "result.json"

@@ -16,6 +16,7 @@ import pinocchio as pin
 
 from .arrangement import Arrangement
 from .chain import Chain
+from .files import atomic_write
 from .module import matrix_rpy
 
 
@@ -34,6 +35,11 @@ def coal_shape(shape):
     if t == "capsule":
         return coal.Capsule(d[0], d[1])
     raise ValueError(f"no coal shape for {t}")
+
+
+def joint_name(j: int) -> str:
+    """The name of joint j (from 0) in the pinocchio model and in the URDF, so that both name a joint alike."""
+    return f"joint{j + 1}"
 
 
 def _finite(x: float, fallback: float) -> float:
@@ -70,7 +76,7 @@ class Robot:
 
     def for_task(self, task) -> "Robot":
         """This robot at `task`'s base pose: what every evaluator checks."""
-        return self.at(getattr(task, "base", None))
+        return self.at(task.base)
 
     @property
     def n_joints(self) -> int:
@@ -78,7 +84,7 @@ class Robot:
 
     @property
     def joint_names(self) -> list[str]:
-        return [f"joint{j + 1}" for j in range(self.n_joints)]
+        return [joint_name(j) for j in range(self.n_joints)]
 
     # -- pinocchio ------------------------------------------------------------------------------------------------
     @cached_property
@@ -92,7 +98,7 @@ class Robot:
         model.name = "modsyn_robot"
         parent = 0
         for j, jm in enumerate(c.joints):
-            parent = model.addJoint(parent, pin.JointModelRZ(), _se3(c.fixed[j]), f"joint{j + 1}",
+            parent = model.addJoint(parent, pin.JointModelRZ(), _se3(c.fixed[j]), joint_name(j),
                                     np.array([_finite(jm.peak_torque, 1e6)]), np.array([_finite(jm.max_velocity, 1e3)]),
                                     np.array([jm.lower]), np.array([jm.upper]))
         for pi_ in c.inertias:
@@ -169,7 +175,7 @@ class Robot:
     def urdf(self, name: str = "modsyn_robot") -> str:
         """One URDF link per module, fixed joints between rigidly joined modules, a revolute joint at each actuator
         output, and a `tip` link at the end-effector output."""
-        arr, c = self.arrangement, self.chain
+        arr = self.arrangement
 
         def origin(T):
             r = matrix_rpy(T[:3, :3])
@@ -204,13 +210,13 @@ class Robot:
             out.append('  </link>')
             prev = arr.modules[k - 1] if k else None
             if prev is not None and prev.joint is not None:
-                joint_no += 1
                 j = prev.joint
-                out.append(f'  <joint name="joint{joint_no}" type="revolute"><parent link="{escape(parent)}"/>'
+                out.append(f'  <joint name="{joint_name(joint_no)}" type="revolute"><parent link="{escape(parent)}"/>'
                            f'<child link="{escape(lk)}"/>{origin(parent_T)}<axis xyz="0 0 1"/>'
                            f'<limit lower="{j.lower:.17g}" upper="{j.upper:.17g}" '
                            f'effort="{_finite(j.peak_torque, 1e6):.17g}" '
                            f'velocity="{_finite(j.max_velocity, 1e3):.17g}"/></joint>')
+                joint_no += 1
             else:
                 out.append(f'  <joint name="fixed_{k}" type="fixed"><parent link="{escape(parent)}"/>'
                            f'<child link="{escape(lk)}"/>{origin(parent_T)}</joint>')
@@ -223,7 +229,7 @@ class Robot:
 
     def export_urdf(self, path: str | Path) -> Path:
         path = Path(path)
-        path.write_text(self.urdf())
+        atomic_write(path, self.urdf())
         return path
 
 

@@ -198,7 +198,7 @@ def check_bounds(task) -> None:
         raise TaskError("targets", f"{len(task.targets)} targets, more than the maximum of {MAX_TARGETS}")
     _within("targets[{}].position", [t.position for t in task.targets], MAX_POSITION, "positions")
     for key in ("boxes", "spheres", "cylinders"):
-        shapes = getattr(task, key, ())
+        shapes = getattr(task, key)
         _within(f"obstacles.{key}[{{}}].center", [o.center for o in shapes], MAX_POSITION, "centres")
         for k, o in enumerate(shapes):
             for name, value in zip(("size",) if key == "boxes" else ("radius", "length"),
@@ -206,7 +206,7 @@ def check_bounds(task) -> None:
                 if np.any(np.asarray(value) > MAX_SIZE):
                     raise TaskError(f"obstacles.{key}[{k}].{name}", f"must be at most {MAX_SIZE:g} m, got "
                                                                     f"{np.asarray(value).tolist()}")
-    base = getattr(task, "base", None)
+    base = task.base
     if base is not None:
         _within("base.position", [np.asarray(base)[:3, 3]], MAX_POSITION, "the base position")
     g = task.grid
@@ -219,8 +219,7 @@ def check_bounds(task) -> None:
         raise TaskError("obstacles.grid.shape", f"the grid's far corner {far.tolist()} lies beyond +-{MAX_POSITION:g} m")
     _number(task.eps_p, "tolerance.position", positive=True, maximum=MAX_TOLERANCE_POSITION)
     _number(task.eps_n, "tolerance.axis", positive=True, below=MAX_TOLERANCE_AXIS)
-    if hasattr(task, "eps_r"):
-        _number(task.eps_r, "tolerance.orientation", positive=True, below=MAX_TOLERANCE_ORIENTATION)
+    _number(task.eps_r, "tolerance.orientation", positive=True, below=MAX_TOLERANCE_ORIENTATION)
     _number(task.w_joints, "weights.joints", nonnegative=True, maximum=MAX_WEIGHT)
     _number(task.w_mass, "weights.mass", nonnegative=True, maximum=MAX_WEIGHT)
     _number(task.payload, "payload", nonnegative=True, maximum=MAX_PAYLOAD)
@@ -231,7 +230,7 @@ def check_bounds(task) -> None:
 
 
 def base_point(task) -> np.ndarray:
-    base = getattr(task, "base", None)
+    base = task.base
     return np.zeros(3) if base is None else np.asarray(base, dtype=float)[:3, 3]
 
 
@@ -257,7 +256,7 @@ def check_placement(task) -> None:
             i = int(np.flatnonzero(hit)[0])
             raise TaskError(f"targets[{i}].position", f"inside the occupied voxel {ijk[i].tolist()}")
     for key in ("boxes", "spheres", "cylinders"):
-        for k, b in enumerate(getattr(task, key, ())):
+        for k, b in enumerate(getattr(task, key)):
             hit = np.atleast_1d(b.contains(P))
             if hit.any():
                 raise TaskError(f"targets[{int(np.flatnonzero(hit)[0])}].position", f"inside obstacles.{key}[{k}]")
@@ -267,6 +266,6 @@ def check_placement(task) -> None:
         raise TaskError("obstacles.grid.occupied", f"the voxel {list(v)} encloses the robot's base at "
                                                    f"{base.tolist()}")
     for key in ("boxes", "spheres", "cylinders"):
-        for k, b in enumerate(getattr(task, key, ())):
+        for k, b in enumerate(getattr(task, key)):
             if _encloses(b, base):
                 raise TaskError(f"obstacles.{key}[{k}]", f"encloses the robot's base at {base.tolist()}")

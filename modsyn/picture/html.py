@@ -8,6 +8,7 @@ import re
 from importlib import resources
 from pathlib import Path
 
+from ..files import atomic_write
 from .scene import scene
 
 _SLOT = re.compile(r"__(TITLE|SCENE|SCRIPT)__")
@@ -34,5 +35,5 @@ def robot_html(evaluation, task, path, paths=None, title=None) -> Path:
     # One pass over the template: a title or module name that happens to read "__SCRIPT__" stays text.
     page = _SLOT.sub(lambda m: fill[m.group(1)], _asset("viewer.html"))
     path = Path(path)
-    path.write_text(page, encoding="utf-8")
+    atomic_write(path, page)
     return path

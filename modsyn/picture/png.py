@@ -2,11 +2,13 @@
 perspective view and an orthographic plan view side by side, drawn by matplotlib's mplot3d from the scene."""
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_write
 from .mesh import transform
 from .scene import mix, pose44, scene
 
@@ -202,5 +204,7 @@ def robot_png(evaluation, task, path, title=None) -> Path:
     handles.append(Patch(facecolor=sc["base_color"],
                          label="base at origin" if bx == by == bz == 0 else f"base at ({bx:.2f}, {by:.2f}, {bz:.2f})"))
     fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=9, frameon=False)
-    fig.savefig(path, dpi=120, facecolor="white")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, facecolor="white")
+    atomic_write(path, buf.getvalue())
     return path
