@@ -19,7 +19,7 @@ from typing import Sequence
 import numpy as np
 
 from .arrangement import Arrangement
-from .interfaces import BatchEvaluator
+from .interfaces import BatchEvaluator, TorqueLimited
 from .robot import Robot
 from .task import Task
 
@@ -97,6 +97,13 @@ class EvaluatorStack:
     def get(self, name: str):
         """The evaluator of that name in the stack, or None."""
         return next((e for e in self.evaluators if e.name == name), None)
+
+    @property
+    def torque_margin(self) -> float:
+        """The share of each actuator's peak torque that the stack's `torque` evaluator allows, 1 where it has none:
+        the limit a searcher's torque pruning and penalties must use to agree with the evaluator."""
+        torque = self.get("torque")
+        return float(torque.margin) if isinstance(torque, TorqueLimited) else 1.0
 
     def evaluate(self, arrangement: Arrangement | Robot, task: Task, deadline: float | None = None) -> Evaluation:
         """Run the stack; `deadline` (a time.perf_counter() value) bounds it, see the module docstring."""

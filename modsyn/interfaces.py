@@ -261,6 +261,14 @@ class CatalogueSpecific(Protocol):
 
 
 @runtime_checkable
+class TorqueLimited(Protocol):
+    """An evaluator that refuses joint torques beyond `margin` x each actuator's peak torque (the `torque` evaluator);
+    searchers prune and penalise with the same margin (`EvaluatorStack.torque_margin`)."""
+
+    margin: float
+
+
+@runtime_checkable
 class Trainable(Protocol):
     """A heuristic (class) that trains itself: `train(module_set=NAME_OR_PATH, out=DIR, episodes=, minutes=,
     resume=, seed=, **options) -> summary` with `summary["best_validation"]`, `["episodes"]`, `["wall_seconds"]`."""

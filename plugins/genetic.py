@@ -26,15 +26,6 @@ CROSSOVERS = ("uniform", "one-point")
 FITNESS = ("error", "reached")
 
 
-def _optional_int(value, what):
-    if value is None or (isinstance(value, str) and value.strip().lower() in ("", "none", "null")):
-        return None
-    v = int(value)
-    if v < 1:
-        raise ValueError(f"genetic: {what} must be >= 1 or None, got {value!r}")
-    return v
-
-
 class Genetic(Configurable):
     name = "genetic"
     description = "genetic algorithm over genes in [0,1)^n_max decoded into valid modules (paper 3.4)"
@@ -43,14 +34,14 @@ class Genetic(Configurable):
         "elite": Option(0.2, float, "fraction of each generation kept unchanged and used as parents",
                         lambda v: None if 0 < v < 1 else "must be within (0, 1)"),
         "crossover": Option("uniform", str, "crossover of two parents' genes: uniform | one-point",
-                            one_of("uniform", "one-point")),
+                            one_of(*CROSSOVERS)),
         "crossover_rate": Option(0.9, float, "probability that a child is a crossover of two parents (else a copy of "
                                              "one)", between(0.0, 1.0)),
         "mutation_rate": Option(0.1, float, "probability that each gene element is resampled", between(0.0, 1.0)),
         "generations": Option(None, int, "generations to run, the random first one included (None: until the "
                                          "budget)", between(1, 10_000_000)),
         "fitness": Option("error", str, "target term: error (capped normalised IK error of unreached targets) | "
-                                        "reached", one_of("error", "reached")),
+                                        "reached", one_of(*FITNESS)),
         "error_cap": Option(10.0, float, "cap on one unreached target's normalised IK error", between(0.0, 1e6)),
         "error_weight": Option(1.0, float, "penalty per unit of target error, in cost units", between(0.0, 1e6)),
         "patience": Option(100, int, "stop after this many generations that evaluate no new robot (None: never)",
@@ -59,29 +50,10 @@ class Genetic(Configurable):
 
     def __init__(self, registry=None, *, population, elite, crossover, crossover_rate, mutation_rate, generations,
                  fitness, error_cap, error_weight, patience):
-        self.population = int(population)
-        self.elite = float(elite)
-        self.crossover = str(crossover)
-        self.crossover_rate = float(crossover_rate)
-        self.mutation_rate = float(mutation_rate)
-        self.generations = _optional_int(generations, "generations")
-        self.fitness = str(fitness)
-        self.error_cap = float(error_cap)
-        self.error_weight = float(error_weight)
-        self.patience = _optional_int(patience, "patience")
-        if self.population < 2:
-            raise ValueError(f"genetic: population must be >= 2, got {population!r}")
-        if not 0 < self.elite < 1:
-            raise ValueError(f"genetic: elite is a fraction in (0, 1), got {elite!r}")
-        if self.crossover not in CROSSOVERS:
-            raise ValueError(f"genetic: crossover must be one of {', '.join(CROSSOVERS)}, got {crossover!r}")
-        if self.fitness not in FITNESS:
-            raise ValueError(f"genetic: fitness must be one of {', '.join(FITNESS)}, got {fitness!r}")
-        for what, v in (("crossover_rate", self.crossover_rate), ("mutation_rate", self.mutation_rate)):
-            if not 0 <= v <= 1:
-                raise ValueError(f"genetic: {what} is a probability in [0, 1], got {v!r}")
-        if self.error_cap < 0 or self.error_weight < 0:
-            raise ValueError("genetic: error_cap and error_weight must be >= 0")
+        # the values arrive typed, checked and defaulted by the option table (Configurable)
+        self.population, self.elite, self.crossover = population, elite, crossover
+        self.crossover_rate, self.mutation_rate, self.generations = crossover_rate, mutation_rate, generations
+        self.fitness, self.error_cap, self.error_weight, self.patience = fitness, error_cap, error_weight, patience
         self.generation = 0
 
     # -- genes -----------------------------------------------------------------------------------------------------
@@ -139,7 +111,7 @@ class Genetic(Configurable):
     # -- search ----------------------------------------------------------------------------------------------------
     def run(self, ctx):
         ms, task, rng = ctx.module_set, ctx.task, ctx.rng
-        margin = getattr(ctx.evaluator.get("torque"), "margin", 1.0)
+        margin = ctx.evaluator.torque_margin
         P = self.population
         n_elite = min(P - 1, max(1, int(round(self.elite * P))))
         scores: dict[Arrangement, float] = {}
