@@ -53,14 +53,10 @@ class CasadiIK(Configurable):
 
     def __init__(self, registry=None, *, iterations, check_every, collision_iterations, collision_restarts, restarts,
                  seed, body_radius):
-        self.collision_restarts = int(collision_restarts)
-        self.iterations = int(iterations)
-        self.check_every = max(1, int(check_every))
-        self.collision_iterations = int(collision_iterations)
-        self.restarts = None if restarts is None else int(restarts)
-        self.seed = int(seed)
-        self.body_radius = float(body_radius)
-        self.count = 0
+        # typed, checked and defaulted by the option table (Configurable)
+        self.iterations, self.check_every, self.collision_iterations = iterations, check_every, collision_iterations
+        self.collision_restarts, self.restarts, self.seed = collision_restarts, restarts, seed
+        self.body_radius = body_radius
 
     def prepare(self, module_set, task) -> None:
         """Build (and on a new machine compile) the CasADi steps this task can need, before any clock starts."""
@@ -81,7 +77,6 @@ class CasadiIK(Configurable):
         The targets are solved in chunks of at most CHUNK_COLUMNS restarts, so that memory and the time between two
         looks at the clock stay bounded whatever the number of targets. Past `deadline` (a time.perf_counter()
         value) the targets not yet solved are not reached (failure "time") and the evaluations are incomplete."""
-        self.count += len(pairs)
         pairs = [(robot.for_task(task), task) for robot, task in pairs]  # at the task's base pose
         jm = _j_max(max(robot.n_joints for robot, _ in pairs))
         items, Qs, Ps = [], [], []  # an item is one (pair k, target i, restarts R): columns i*R..(i+1)*R of Qs[k]

@@ -25,7 +25,6 @@ right at its time limit.
 """
 from __future__ import annotations
 
-import math
 import zlib
 
 import numpy as np
@@ -65,25 +64,17 @@ class OmplMotion(Configurable):
     }
 
     def __init__(self, registry=None, *, planner, time_limit, resolution, simplify, seed):
-        self.planner = str(planner)
-        self.time_limit = float(time_limit)
-        self.resolution = float(resolution)
-        self.simplify = simplify if isinstance(simplify, bool) else str(simplify).lower() in ("1", "true", "yes")
-        self.seed = int(seed)
-        if not (math.isfinite(self.time_limit) and self.time_limit > 0):
-            raise ValueError(f"ompl-motion: time_limit must be a positive number of seconds, got {time_limit}")
-        if not (0 < self.resolution <= 1):
-            raise ValueError(f"ompl-motion: resolution must be a fraction in (0, 1], got {resolution}")
+        # typed and checked by the option table (Configurable); only OMPL itself knows its planners
+        self.planner, self.time_limit, self.resolution, self.simplify, self.seed = \
+            planner, time_limit, resolution, simplify, seed
         known = geometric_planners()
         if self.planner not in known:
             raise ValueError(f"ompl-motion: unknown planner {self.planner!r}; OMPL has: {', '.join(known)}")
-        self.count = 0
 
     def evaluate(self, robot, task, previous=None) -> Evaluation:
         if previous is None:
             raise ValueError("the ompl-motion evaluator plans between IK solutions: put an IK evaluator (casadi-ik) "
                              "before it")
-        self.count += 1
         targets = list(previous.targets)
         extra = dict(previous.extra)
         if not previous.feasible:
