@@ -7,10 +7,9 @@ modsyn's call (a mistyped `--out ~/Documents --overwrite` deletes nothing).
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from .files import atomic_write, json_default
+from .files import atomic_write, json_text
 
 RESULT_FILES = ("result.json", "robot.urdf", "robot.png", "robot.html")
 
@@ -70,7 +69,7 @@ def write_result(out: Path, evaluation, extra: dict, task=None) -> Path:
     out = Path(out)
     d = evaluation.to_dict()
     d.update(extra)
-    # allow_nan=False: a non-finite number is a bug to surface, not `Infinity` in a file that is then no JSON
-    atomic_write(out / "result.json", json.dumps(d, indent=2, default=json_default, allow_nan=False) + "\n")
+    # strict JSON: a non-finite number is a bug to surface, not `Infinity` in a file that is then no JSON
+    atomic_write(out / "result.json", json_text(d))
     atomic_write(out / "robot.urdf", Robot(evaluation.arrangement, task.base if task is not None else None).urdf())
     return out / "result.json"

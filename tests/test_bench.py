@@ -3,6 +3,8 @@ a resumed benchmark does only what is missing, and a local Ray cluster gives the
 
 The runs use an evaluation budget, so what they find does not depend on how fast the machine is; only the timing
 columns may differ between two benchmarks.
+
+One file over 400 lines: most tests read the one benchmark that the module fixture `pooled` runs, the rest its helpers.
 """
 from __future__ import annotations
 

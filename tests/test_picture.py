@@ -4,6 +4,8 @@ scene puts the arm where the evaluation says it is.
 The position check is independent of the picture code: the tip is compared with `Robot.fk` (pinocchio, as the
 evaluators use it) and every collision shape with a plain numpy product of the chain's fixed transforms and joint
 rotations, written out here.
+
+One file over 400 lines: the PNG, HTML and browser tests share the module-scoped scenes (shelf, workcell) solved once.
 """
 from __future__ import annotations
 

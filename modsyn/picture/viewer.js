@@ -3,6 +3,7 @@
 // depth, back faces culled on opaque solids, a headlight so the lit side is always the one seen. It reads the scene
 // (modsyn/picture/scene.py) from the page's JSON element and does no kinematics: every pose and mesh comes from
 // Python. modsyn/picture/html.py inlines this file into the page.
+// One file over 400 lines: a single renderer inlined whole into the page, with no module loader to join parts.
 "use strict";
 (function () {
   const S = JSON.parse(document.getElementById("modsyn-scene").textContent);
