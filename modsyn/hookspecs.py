@@ -17,7 +17,8 @@ def modsyn_module_sets():
 
 @hookspec
 def modsyn_evaluators():
-    """Return evaluator classes (`modsyn.interfaces.Evaluator`; optional parts `Prepares`, `BatchEvaluator`)."""
+    """Return evaluator classes (`modsyn.interfaces.Evaluator`; optional parts `Prepares`, `BatchEvaluator`,
+    `TorqueLimited`)."""
 
 
 @hookspec
