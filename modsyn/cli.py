@@ -319,15 +319,19 @@ def evaluate(task_file, set_name, arrangement_text, evaluators, options, out, ov
 
 
 # -- search ----------------------------------------------------------------------------------------------------------
-def default_heuristic(reg, module_set) -> str:
-    """The learned heuristic where it is available for the set (`CatalogueSpecific.available_for`), else the NLP
-    heuristic of Ha et al."""
+def default_method(reg, module_set, searcher: str | None, heuristic: str | None) -> tuple[str, str | None]:
+    """(searcher, heuristic) for what the user left out. Where a learned network ships for the catalogue
+    (`CatalogueSpecific.available_for`): the anytime search guided by it. Elsewhere, with neither named: the genetic
+    algorithm, the one method the benchmark shows finding robots on kits no network was trained for (BENCHMARKS.md,
+    "Any kit"); a searcher that needs a heuristic then gets the NLP heuristic of Ha et al."""
     from .interfaces import CatalogueSpecific
+    learned = False
     if "dqn" in reg.names("heuristics"):
         cls = reg.get_class("heuristics", "dqn")
-        if isinstance(cls, CatalogueSpecific) and cls.available_for(module_set):
-            return "dqn"
-    return "ha-nlp"
+        learned = isinstance(cls, CatalogueSpecific) and bool(cls.available_for(module_set))
+    if searcher is None and heuristic is None and not learned:
+        return "genetic", None
+    return searcher or "anytime", heuristic or ("dqn" if learned else "ha-nlp")
 
 
 class ProgressLine:
@@ -371,8 +375,10 @@ class ProgressLine:
 @main.command("search")
 @click.argument("task_file", type=click.Path())
 @click.option("--set", "set_name", help="module set name or catalogue file (default: the task file's module_set)")
-@click.option("--searcher", default="anytime", show_default=True, help="searcher plugin")
-@click.option("--heuristic", help="heuristic plugin (default: dqn where trained weights exist, else ha-nlp)")
+@click.option("--searcher", help="searcher plugin (default: anytime where a network is trained for the set, else "
+                                 "genetic)")
+@click.option("--heuristic", help="heuristic plugin (default: dqn where a network is trained for the set, else ha-nlp "
+                                  "for a searcher that needs one)")
 @click.option("--evaluator", "evaluators", multiple=True,
               help="evaluator plugin, repeatable, in order (default: casadi-ik, plus torque for torque sets)")
 @click.option("--option", "options", multiple=True, help="evaluator option NAME=VALUE, repeatable")
@@ -400,21 +406,22 @@ def search_command(task_file, set_name, searcher, heuristic, evaluators, options
         time_limit = 60.0
     budget = Budget(time_limit, max_evaluations, prove=prove)
     stack = _evaluator_stack(reg, evaluators, ms, options, task)
-    heuristic = heuristic or default_heuristic(reg, ms)
-    h = _plugin(reg, "heuristics", heuristic, heuristic_options, "heuristic")
+    searcher, heuristic = default_method(reg, ms, searcher, heuristic)
+    h = None if heuristic is None else _plugin(reg, "heuristics", heuristic, heuristic_options, "heuristic")
     searcher_opts = _parse_options(searcher_options, "searcher")
     if prove and "prove" in reg.get_class("searchers", searcher).options:
         searcher_opts.setdefault("prove", True)
     s = reg.create("searchers", searcher, **reg.options("searchers", searcher, searcher_opts, text=True))
     click.echo(f"searching {task.name} ({len(task.targets)} targets, {len(task.obstacles)} obstacles) with {ms.name}: "
-               f"{searcher} + {heuristic}, evaluators {' + '.join(stack.names)}", err=True)
+               f"{searcher}{'' if heuristic is None else ' + ' + heuristic}, evaluators {' + '.join(stack.names)}",
+               err=True)
     progress = ProgressLine(budget)
     result = search(task, ms, s, stack, h, budget, seed, on_event=progress.event, on_progress=progress.tick)
     progress.show(result.seconds, result.evaluations, result.best, final=True, bound=result.lower_bound)
     answer = result.answer
     if answer is None:
         raise UsageFailure("the search evaluated no complete robot within its budget")
-    plugins_used = {"searcher": _plugin_entry(reg, s), "heuristic": _plugin_entry(reg, h),
+    plugins_used = {"searcher": _plugin_entry(reg, s), "heuristic": None if h is None else _plugin_entry(reg, h),
                     "evaluators": [_plugin_entry(reg, e) for e in stack.evaluators]}
     extra = {"task": task.name, "searcher": searcher, "heuristic": heuristic, "seed": seed,
              "budget": {"seconds": budget.seconds, "evaluations": budget.evaluations},

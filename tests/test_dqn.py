@@ -50,7 +50,7 @@ def random_prefix(ms, rng):
 
 def universal_heuristic(ms, seed=0):
     torch.manual_seed(seed)
-    return DQNHeuristic.with_network(build_universal().eval(), ms, UNIVERSAL_CONFIG)
+    return DQNHeuristic.with_network(build_universal().eval(), UNIVERSAL_CONFIG)
 
 
 TASK = Task((Target([0.4, 0.2, 0.3], [0, 0, 1]), Target([-0.3, 0.5, 0.1], [1, 0, 0])))
@@ -62,7 +62,7 @@ def test_masked_actions_are_never_choosable(hebi11, kind):
     torch.manual_seed(0)
     if kind == "one-hot":
         cfg = {"architecture": "one-hot", "modules": list(hebi11.names), "n_max": hebi11.n_max}
-        h = DQNHeuristic.with_network(build_network(hebi11.n_max, len(hebi11)).eval(), hebi11, cfg)
+        h = DQNHeuristic.with_network(build_network(hebi11.n_max, len(hebi11)).eval(), cfg)
     else:
         h = universal_heuristic(hebi11)
     for _ in range(100):
@@ -140,7 +140,8 @@ def test_universal_network_takes_a_kit_of_unseen_kind_counts():
                         joint=Joint(peak_torque=5.0 + i)) for i in range(n_act)]
         mods += [hebi.x5_link(f"l{i}", 0.1 + 0.05 * i, (i % 2) * math.pi / 2) for i in range(n_links)]
         ms = ModuleSet(f"kit-{n_act}-{n_links}", mods + [hebi.tool()])
-        h = universal_heuristic(ms)
+        h = DQNHeuristic()  # the default for a catalogue without weights of its own: the shipped universal network
+        assert h.weights_for(ms) == weights_path("universal")
         rng = np.random.default_rng(6)
         for _ in range(30):
             a = random_prefix(ms, rng)
@@ -286,7 +287,9 @@ def test_resume_refuses_a_crafted_checkpoint(tmp_path):
 
 
 def test_training_for_one_catalogue_beats_the_untrained_network(tmp_path):
-    """On a reduced catalogue and single-target tasks, a short fixed-catalogue run lifts graph-search success."""
+    """On a reduced catalogue and single-target tasks, a short fixed-catalogue run lifts graph-search success.
+
+    With the lower-bound targets, which learn single targets fastest (without them 3000 episodes are not enough)."""
     reg = registry()
     ms = reg.module_set("hebi-11").subset(["base-up", "base-side", "X5-9", "link-0.25", "link-0.50",
                                            "link-0.50-twist", "bracket-light-right", "tool"], name="hebi-mini",
@@ -295,7 +298,8 @@ def test_training_for_one_catalogue_beats_the_untrained_network(tmp_path):
     pairs = [(ms, dqn_train.random_task(rng, 1, 0, name=f"validation-{i}")) for i in range(10)]
     summary = dqn_train.train(ms, tmp_path / "run", episodes=3000, progress=False, validation_pairs=pairs,
                               validation_evaluations=3, validation_seconds=30, validate_every=1500,
-                              curriculum_episodes=1000, temperature_episodes=2000, max_obstacles=0)
+                              curriculum_episodes=1000, temperature_episodes=2000, max_obstacles=0,
+                              lower_bound=True)
     untrained = summary["validations"][0]
     assert untrained["episodes"] == 0
     best = summary["best_validation"]
@@ -309,7 +313,27 @@ SHIPPED = sorted(p.stem for p in WEIGHTS.glob("*.pt"))
 
 
 def test_the_paper_catalogues_and_any_kit_have_shipped_networks():
-    assert {"hebi-11", "hebi-16-torque"} <= set(SHIPPED)
+    assert {"hebi-11", "hebi-16-torque", "universal"} <= set(SHIPPED)
+    kit = random_kit(np.random.default_rng(1), "never-seen")
+    assert DQNHeuristic().weights_for(kit) == weights_path("universal")
+    assert not DQNHeuristic.available_for(kit)  # not the default for kits it never saw (BENCHMARKS.md, "Any kit")
+    assert DQNHeuristic.available_for(registry().module_set("hebi-11"))
+
+
+def test_shipped_universal_network_repeats_its_recorded_validation():
+    """The shipped universal weights are the checkpoint their record says: graph search with them on the recorded
+    validation kits and sets (regenerated from the recorded seed) solves at least the recorded number of sets. The
+    record was made under a time limit as well; an evaluation budget alone can only find more."""
+    reg = registry()
+    record = json.loads(weights_path("universal").with_suffix(".json").read_text())
+    cfg, best = record["config"], record["best_validation"]
+    tasks = dqn_train.validation_set(cfg["validation_seed"], cfg["validation_count"], cfg["validation_targets"],
+                                     cfg["max_obstacles"])
+    kits = dqn_train.validation_kits(cfg["validation_seed"], len(tasks))
+    found, _, _ = dqn_train.validate(DQNHeuristic(weights="universal"), list(zip(kits, tasks)),
+                                     lambda ms: dqn_train.evaluator_stack(reg, cfg["seed"], "torque" in ms.checks),
+                                     cfg["validation_evaluations"], None)
+    assert found >= best["found"] > 0
 
 
 @pytest.mark.parametrize("set_name", [s for s in SHIPPED if s != "universal"])

@@ -82,7 +82,7 @@ def episode_task(rng, n_obstacles: int, boxes_share: float, cfg) -> Task:
     task = random_task(rng, 1, n_obstacles)
     if rng.random() < boxes_share:
         p = task.targets[0].position
-        count = int(rng.integers(0, max(n_obstacles // 2, 1) + 1))
+        count = int(rng.integers(0, n_obstacles // 2 + 1))  # the curriculum's obstacle count holds here too
         task = Task(task.targets, Grid(), random_boxes(rng, count, p))
     return Task(task.targets, task.grid, task.boxes, w_joints=cfg.w_joints, w_mass=cfg.w_mass,
                 restarts=cfg.ik_restarts)

@@ -14,7 +14,8 @@ final objective (6) for every node, equal to it at terminal actions as eq. (10) 
 depths. `past_cost=False` gives the paper's form.
 
 Which network: the catalogue's own shipped weights where they exist (trained for exactly its modules), else the
-shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16.
+shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16
+(asked for by name only: `modsyn search` picks dqn by default only where a catalogue's own network ships).
 Full-pose targets are seen by their position and tool axis (the z axis of their orientation): no network has been
 trained on orientations yet.
 """
@@ -121,11 +122,14 @@ class DQNHeuristic:
         self.weights = None if weights is None else str(weights)
         self.past_cost = past_cost
         self._nets: dict = {}
+        self._in_memory = None  # (network, config) of a network being trained
 
     @classmethod
     def available_for(cls, module_set) -> bool:
-        """A network serves the catalogue: its own, or the universal one (n_max within the network's)."""
-        return own_weights(module_set) is not None or (weights_path(UNIVERSAL).exists() and module_set.n_max <= 16)
+        """A network trained for this catalogue ships: what `modsyn search` needs to choose dqn by default. The
+        universal network serves any other catalogue when asked for (`--heuristic dqn`), but it is not yet good
+        enough on kits it never saw to be anyone's default (BENCHMARKS.md, "Any kit")."""
+        return own_weights(module_set) is not None
 
     @classmethod
     def train(cls, **kwargs):
@@ -133,10 +137,10 @@ class DQNHeuristic:
         return train(**kwargs)
 
     @classmethod
-    def with_network(cls, net, module_set, config: dict, past_cost=True) -> "DQNHeuristic":
-        """A heuristic around a network in memory (training validates with it)."""
+    def with_network(cls, net, config: dict, past_cost=True) -> "DQNHeuristic":
+        """A heuristic around a network in memory (training validates with it), for every catalogue it can take."""
         h = cls(past_cost=past_cost)
-        h._nets[module_set.key] = LoadedNetwork(net, config, module_set)
+        h._in_memory = (net, config)
         return h
 
     def weights_for(self, module_set) -> Path:
@@ -152,6 +156,8 @@ class DQNHeuristic:
 
     def network(self, module_set) -> LoadedNetwork:
         key = module_set.key
+        if key not in self._nets and self._in_memory is not None:
+            self._nets[key] = LoadedNetwork(*self._in_memory, module_set)
         if key not in self._nets:
             path = self.weights_for(module_set)
             net, record = load_network(path)

@@ -60,6 +60,7 @@ class Config:
     max_obstacles: int = 10
     boxes_share: float = 0.4         # share of scenes made of random boxes (thin boards included), not voxels
     her: bool = True
+    lower_bound: bool = False        # targets at least the return the stored episode got (see step 4)
     fk_targets: int = 2              # FK-augmented targets per finished robot
     w_joints: float = 0.025
     w_mass: float = 0.1
@@ -206,26 +207,11 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 buffer.load(d)
                 store.load(d)
 
-    heuristic_config = network_config(cfg)
     if validation_pairs is None:
         tasks = validation_set(cfg.validation_seed, cfg.validation_count, cfg.validation_targets, cfg.max_obstacles)
         kits = [fixed] * len(tasks) if fixed is not None else validation_kits(cfg.validation_seed, len(tasks))
         validation_pairs = list(zip(kits, tasks))
-    heuristics = {}
-
-    def heuristic_for(ms):
-        if ms.key not in heuristics:
-            heuristics[ms.key] = DQNHeuristic.with_network(net, ms, heuristic_config)
-        return heuristics[ms.key]
-
-    class Switch:  # one heuristic object per validation catalogue, chosen by the arrangement's catalogue
-        name = "dqn"
-
-        def prepare(self, ms, task):
-            heuristic_for(ms)
-
-        def score(self, parent, children, task):
-            return heuristic_for(parent.module_set).score(parent, children, task)
+    heuristic = DQNHeuristic.with_network(net, network_config(cfg))
 
     if cfg.ray:
         from .distributed import RayEvaluator
@@ -245,7 +231,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
     def run_validation():
         net.eval()
-        found, ev, sec = validate(Switch(), validation_pairs,
+        found, ev, sec = validate(heuristic, validation_pairs,
                                   lambda ms: evaluator_stack(reg, cfg.seed, "torque" in ms.checks),
                                   cfg.validation_evaluations, cfg.validation_seconds)
         net.train()
@@ -341,6 +327,14 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                     bootstrap = nxt.q(target_net).gather(1, choice).squeeze(1)
                     bootstrap = torch.where(torch.from_numpy(last_step) | ~mask.any(1), 0.0, bootstrap)
                     y = torch.from_numpy(reward.astype(np.float32)) + bootstrap
+                    if cfg.lower_bound:
+                        # the environment is deterministic, so the return the stored episode actually got from
+                        # (s, a) on is a lower bound of Q*(s, a): it carries the terminal reward to the root at once.
+                        # It learns single targets fast but makes Q optimistic on hard ones, so it is off by default
+                        steps = np.arange(seq.shape[1])[None, :]
+                        later = (steps >= t[:, None]) & (steps < L[:, None])
+                        paid = (kits.penalty[np.arange(len(e))[:, None], np.maximum(seq, 0)] * later).sum(1)
+                        y = torch.maximum(y, torch.from_numpy((buffer.reach[e] - scale * paid).astype(np.float32)))
                 loss = torch.nn.functional.smooth_l1_loss(q_sa, y)
                 optimizer.zero_grad()
                 loss.backward()
