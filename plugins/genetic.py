@@ -44,7 +44,7 @@ class Genetic(Configurable):
                                         "reached", one_of(*FITNESS)),
         "error_cap": Option(10.0, float, "cap on one unreached target's normalised IK error", between(0.0, 1e6)),
         "error_weight": Option(1.0, float, "penalty per unit of target error, in cost units", between(0.0, 1e6)),
-        "patience": Option(100, int, "stop after this many generations that evaluate no new robot (None: never)",
+        "patience": Option(100, int, "stop after this many generations in a row that evaluate no new robot",
                            between(1, 10_000_000)),
     }
 
