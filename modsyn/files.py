@@ -42,11 +42,18 @@ class DataFileError(ValueError):
         super().__init__(": ".join(p for p in (self.file, field, reason) if p))
 
 
+def key_text(key) -> str:
+    """A mapping key as a field name shows it: as it is when plain, quoted (repr) when it holds control characters,
+    separators or nothing, so that an error stays one line and its field path unambiguous."""
+    key = str(key)
+    return key if key and key.isprintable() and not any(c in key for c in ".[] ") else repr(key)
+
+
 def field_path(parts) -> str:
     """('targets', 2, 'axis') -> 'targets[2].axis'."""
     out = ""
     for p in parts:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+        out += f"[{p}]" if isinstance(p, int) else (f".{key_text(p)}" if out else key_text(p))
     return out
 
 

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .files import DataFileError, load_data_file, save_data_file
+from .files import DataFileError, key_text, load_data_file, save_data_file
 from .obstacles import Cylinder, Obstacle, Sphere
 from .rotations import angle_between, orthonormal, quaternion_matrix, rotation_problem
 from .taskfile import (TaskError, _number, _numbers, _unit, check_bounds, check_placement, check_sizes, grid_shape,
@@ -24,8 +24,8 @@ def _mapping(d, where: str, allowed: set[str]) -> dict:
         raise TaskError(where, f"expected a mapping, got {type(d).__name__}")
     unknown = sorted(set(d) - allowed, key=str)
     if unknown:
-        raise TaskError(f"{where}.{unknown[0]}" if where else unknown[0],
-                        f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        key = key_text(unknown[0])
+        raise TaskError(f"{where}.{key}" if where else key, f"unknown key (allowed: {', '.join(sorted(allowed))})")
     return d
 
 

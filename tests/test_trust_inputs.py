@@ -392,3 +392,12 @@ def test_restarts_option_cannot_exceed_the_ik_problem_bound(reg, hebi11):
     ik = reg.evaluator("casadi-ik", restarts=1000)
     with pytest.raises(ValueError, match="1001 targets x 1000 restarts is more than 1,000,000"):
         EvaluatorStack([ik]).evaluate(Arrangement.parse(hebi11, "base-up > X5-9 > tool"), task)
+
+
+def test_a_key_with_control_characters_is_named_on_one_line(tmp_path):
+    p = task_text(tmp_path, "k.json", json.dumps({"targets": [ONE], "na\nme": 1}))
+    e = refused(p, "'na\\nme'")
+    assert "unknown key" in str(e)
+    p = task_text(tmp_path, "d.json", '{"targets": [{"position": [0.3, 0, 0.3], "axis": [0, 0, 1], "\\u001b[2J": 1, '
+                                      '"\\u001b[2J": 2}]}')
+    refused(p, "targets[0].'\\x1b[2J'")
