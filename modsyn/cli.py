@@ -476,8 +476,9 @@ def train(set_name, init, heuristic, episodes, minutes, resume, ray_address, see
                         **extra, **_untyped(_parse_options(options, "training")))
     best = summary["best_validation"]
     click.echo(f"trained {summary['episodes']} episodes in {summary['wall_seconds'] / 60:.1f} min; best validation "
-               f"{best['found']}/{best['of']} sets solved, {best['evaluations_to_first']:.1f} evaluations to first "
-               f"(at {best['episodes']} episodes) -> {out}/best.pt")
+               f"{best['found']}/{best['of']} sets solved"
+               + (f", {best['evaluations_to_first']:.1f} evaluations to first" if best["found"] else "")
+               + f" (at {best['episodes']} episodes) -> {out}/best.pt")
 
 
 # -- benchmark -------------------------------------------------------------------------------------------------------

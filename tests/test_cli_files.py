@@ -76,7 +76,8 @@ def test_sets_show_and_evaluate_take_a_catalogue_file(tmp_path, kit, hebi11, rng
 def test_search_and_export_take_a_catalogue_file(tmp_path, kit, hebi11, rng):
     task = make_task_file(tmp_path / "task.json", hebi11, SHORT, rng, n=2, module_set_key=False)
     out = tmp_path / "s"
-    res = run("search", task, "--set", kit, "--heuristic", "none", "--time-limit", 3, "--no-pictures", "--out", out)
+    res = run("search", task, "--set", kit, "--heuristic", "none", "--max-evaluations", 2, "--no-pictures",
+              "--out", out)
     assert res.exit_code == 0, res.output
     d = json.loads((out / "result.json").read_text())
     assert d["module_set"] == "my-kit" and d["module_set_file"] == str(kit.resolve())

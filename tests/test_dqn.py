@@ -287,19 +287,10 @@ def test_resume_refuses_a_crafted_checkpoint(tmp_path):
 
 
 def test_training_for_one_catalogue_beats_the_untrained_network(tmp_path):
-    """On a reduced catalogue and single-target tasks, a short fixed-catalogue run lifts graph-search success.
-
-    With the lower-bound targets, which learn single targets fastest (without them 3000 episodes are not enough)."""
-    reg = registry()
-    ms = reg.module_set("hebi-11").subset(["base-up", "base-side", "X5-9", "link-0.25", "link-0.50",
-                                           "link-0.50-twist", "bracket-light-right", "tool"], name="hebi-mini",
-                                          n_max=12)
-    rng = np.random.default_rng(11)
-    pairs = [(ms, dqn_train.random_task(rng, 1, 0, name=f"validation-{i}")) for i in range(10)]
-    summary = dqn_train.train(ms, tmp_path / "run", episodes=3000, progress=False, validation_pairs=pairs,
-                              validation_evaluations=3, validation_seconds=30, validate_every=1500,
-                              curriculum_episodes=1000, temperature_episodes=2000, max_obstacles=0,
-                              lower_bound=True)
+    """A short fixed-catalogue run (5000 episodes, about a minute here) lifts graph search on the protocol's
+    validation sets (10 targets, up to 10 voxels, 20 evaluations each) from none solved to some."""
+    ms = registry().module_set("hebi-11")
+    summary = dqn_train.train(ms, tmp_path / "run", episodes=5000, progress=False, validate_every=5000)
     untrained = summary["validations"][0]
     assert untrained["episodes"] == 0
     best = summary["best_validation"]

@@ -91,7 +91,7 @@ def run_one(spec: dict) -> dict:
     reg = registry()
     ms = reg.module_set(spec["set"])
     task = Task.from_dict(spec["task_dict"])
-    stack = EvaluatorStack([reg.evaluator(n) for n in default_evaluators(ms)])
+    stack = EvaluatorStack([reg.evaluator(n) for n in default_evaluators(ms, task)])
     heuristic = None
     if spec["heuristic"]:
         # kept per process: a learned heuristic loads its network once, not once per run

@@ -90,7 +90,7 @@ class KitArrays:
         follows[:n, :n] = ms.follows
         penalty = pad(w_joints * ms.is_actuator + w_mass * ms.masses, np.float32)
         return cls(features, pad(np.ones(n, dtype=bool)), follows, pad(ms.is_base), pad(ms.is_end_effector), penalty,
-                   int(ms.n_max), "torque" in tuple(getattr(ms, "checks", ())))
+                   int(ms.n_max), "torque" in ms.checks)
 
 
 def masks(kits: "KitArrays", seqs: np.ndarray, lengths: np.ndarray) -> np.ndarray:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from modsyn.files import atomic_write
+from modsyn.files import atomic_write, json_text
 
 from .features import FEATURES
 
@@ -119,8 +119,7 @@ def save_checkpoint(path: Path, tensors: dict, config: dict, record: dict | None
     torch = _torch()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path.with_suffix(".json"), json.dumps({"config": config, **(record or {})}, indent=1,
-                                                       default=float) + "\n")
+    atomic_write(path.with_suffix(".json"), json_text({"config": config, **(record or {})}, indent=1))
     buf = io.BytesIO()
     torch.save(tensors, buf)
     atomic_write(path, buf.getvalue())

@@ -25,7 +25,7 @@ import numpy as np
 
 from modsyn.arrangement import Arrangement, random_arrangement
 from modsyn.evaluation import EvaluatorStack
-from modsyn.files import atomic_write
+from modsyn.files import atomic_write, json_text
 from modsyn.registry import registry
 from modsyn.robot import Robot
 from modsyn.search import Budget, search
@@ -235,11 +235,15 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                                   lambda ms: evaluator_stack(reg, cfg.seed, "torque" in ms.checks),
                                   cfg.validation_evaluations, cfg.validation_seconds)
         net.train()
+        # none found: null in the record (JSON has no infinity)
         record = {"episodes": stats["episodes"], "found": found, "of": len(validation_pairs),
-                  "evaluations_to_first": ev, "seconds_to_first": sec}
+                  "evaluations_to_first": ev if found else None, "seconds_to_first": sec if found else None}
         stats["validations"].append(record)
         best = stats["best_validation"]
-        if best is None or (found, -ev) > (best["found"], -best["evaluations_to_first"]):
+
+        def score(r):
+            return (r["found"], -(r["evaluations_to_first"] or 0.0))
+        if best is None or score(record) > score(best):
             stats["best_validation"] = record
             checkpoint(out / "best.pt")
         return record
@@ -362,7 +366,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             next_ckpt += cfg.checkpoint_every
         best = stats["best_validation"]
         bar.set_postfix_str(f"{rate:.0f} ep/s, return {np.mean(returns):+.3f}, reach {reach.mean():.2f}, "
-                            f"val {best['found']}/{len(validation_pairs)} in {best['evaluations_to_first']:.1f} ev")
+                            f"val {best['found']}/{len(validation_pairs)} in {best['evaluations_to_first'] or 0:.1f} ev")
     bar.close()
     stats["seconds"] = time.perf_counter() - t_start
     run_validation()
@@ -371,5 +375,5 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     summary = {"config": config_blob, "episodes": stats["episodes"], "gradient_steps": stats["gradient_steps"],
                "wall_seconds": stats["seconds"], "best_validation": stats["best_validation"],
                "validations": stats["validations"]}
-    atomic_write(out / "training.json", json.dumps(summary, indent=2, default=float) + "\n")
+    atomic_write(out / "training.json", json_text(summary))
     return summary
