@@ -1,5 +1,8 @@
 """The `modsyn` command line. Every refusal is one line on stderr, `modsyn: error: ...`, and exit status 2 (click's own
-usage errors included); a closed output pipe ends the command quietly."""
+usage errors included); a closed output pipe ends the command quietly.
+
+Over 400 lines because it is every command's face: each command is a short function reading its options and calling
+the core; the catalogue commands have their own file (`cli_catalogues.py`)."""
 from __future__ import annotations
 
 import errno

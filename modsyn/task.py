@@ -1,4 +1,6 @@
-"""Tasks: workspace targets (position and tool axis), obstacles, tolerances and cost weights. Tasks are data."""
+"""Tasks: workspace targets (position and tool axis, or full pose), obstacles, tolerances and cost weights. Tasks are
+data. Over 400 lines: the value types of a task and their file form (its bounds and checks are in `taskfile.py`),
+plus the protocol's random tasks, the one place random tasks are drawn."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -169,9 +171,6 @@ class Grid:
     def voxel_box(self, ijk) -> Box:
         c = self.origin + (np.asarray(ijk, dtype=float) + 0.5) * self.voxel_size
         return Box(c, np.full(3, self.voxel_size))
-
-    def voxel_center(self, ijk) -> np.ndarray:
-        return self.origin + (np.asarray(ijk, dtype=float) + 0.5) * self.voxel_size
 
     def to_dict(self) -> dict:
         return {"origin": [float(x) for x in self.origin], "voxel_size": self.voxel_size, "shape": list(self.shape),

@@ -191,7 +191,7 @@ class BestFirst(Configurable):
     def _setup(self, ctx):
         if ctx.heuristic is None:
             raise ValueError(f"{self.name} search needs a heuristic (e.g. none, ha-nlp, dqn)")
-        margin = getattr(ctx.evaluator.get("torque"), "margin", 1.0)
+        margin = ctx.evaluator.torque_margin
         pruner = Pruner(ctx.task, ctx.module_set, ctx.evaluator.names, margin)
         counts = {c: 0 for c in (*CHECKS, "incumbent")}
         if self.bound:

@@ -59,8 +59,7 @@ class Exhaustive(Configurable):
         ms, task = ctx.module_set, ctx.task
         if task.w_joints < 0 or task.w_mass < 0:
             raise ValueError("exhaustive: cost order needs non-negative weights")
-        torque_margin = getattr(ctx.evaluator.get("torque"), "margin", 1.0)
-        pruner = Pruner(task, ms, ctx.evaluator.names, torque_margin)
+        pruner = Pruner(task, ms, ctx.evaluator.names, ctx.evaluator.torque_margin)
         self.pruned = {c: 0 for c in CHECKS}
         self.pruned_nodes = {c: 0 for c in CHECKS}
         ctx.stats["pruned"] = self.pruned  # the same dicts, so the counts stay current while the search runs

@@ -91,7 +91,8 @@ def methods_for(reg, module_set, requested: Sequence[str] = ()) -> tuple[list[Me
                 raise BenchError("best-first needs a heuristic: best-first+dqn, best-first+ha-nlp, best-first+none")
         else:
             reg.get_class("heuristics", m.heuristic)
-            if not _heuristic_available(reg, m.heuristic, module_set):
+            named_weights = any(k == "weights" for k, _ in m.heuristic_options)  # the user chose the network
+            if not named_weights and not _heuristic_available(reg, m.heuristic, module_set):
                 if explicit:
                     raise BenchError(f"method {m.name}: heuristic {m.heuristic} has nothing trained for "
                                      f"{module_set.name} (train it with `modsyn train --set {module_set.name}`)")
