@@ -239,9 +239,9 @@ def tasks_from_cobra(files, outdir):
 def tasks_to_cobra(task_file, out):
     """A modsyn task file as a CoBRA task (full-pose targets; see modsyn/cobra.py for what has no CoBRA form)."""
     from .cobra import export_cobra
-    from .files import atomic_write
+    from .files import atomic_write, json_text
     task = _load_task(task_file)
-    atomic_write(Path(out), json.dumps(export_cobra(task), indent=2) + "\n")
+    atomic_write(Path(out), json_text(export_cobra(task)))
     click.echo(f"wrote {out}: {len(task.targets)} goals, {len(task.obstacles)} obstacles")
 
 

@@ -46,12 +46,7 @@ class Exhaustive(Configurable):
     }
 
     def __init__(self, registry=None, *, stop_at_first, order):
-        if isinstance(stop_at_first, str):
-            stop_at_first = stop_at_first.strip().lower() not in ("0", "false", "no", "off")
-        self.stop_at_first = bool(stop_at_first)
-        if order not in ORDERS:
-            raise ValueError(f"exhaustive: order must be one of {', '.join(ORDERS)}, got {order!r}")
-        self.order = order
+        self.stop_at_first, self.order = stop_at_first, order  # typed and checked by the option table
         self.pruned = {c: 0 for c in CHECKS}
         self.pruned_nodes = {c: 0 for c in CHECKS}
 

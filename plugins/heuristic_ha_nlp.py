@@ -48,11 +48,9 @@ class HaNLP(Configurable):
     }
 
     def __init__(self, registry=None, *, form, w, depth, c, restarts, iterations, seed):
-        self.form, self.w, self.depth = form, float(w), float(depth)
-        self.c = float(c)
-        self.restarts = int(restarts)
-        self.iterations = int(iterations)
-        self.seed = int(seed)
+        # typed and checked by the option table
+        self.form, self.w, self.depth, self.c = form, w, depth, c
+        self.restarts, self.iterations, self.seed = restarts, iterations, seed
 
     @staticmethod
     def remaining_reach(arrangement) -> float:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from modsyn.interfaces import Option
+from modsyn.interfaces import Configurable, Option
 from modsyn.occupancy import encoding_of
 
 from .features import KitArrays, module_features
@@ -106,7 +106,7 @@ class LoadedNetwork:
             return masked(q, mask).numpy()
 
 
-class DQNHeuristic:
+class DQNHeuristic(Configurable):
     name = "dqn"
     description = "learned Q-values of adding each module (UVFA + HER), summed over targets (eq. 11)"
     options = {
@@ -116,10 +116,8 @@ class DQNHeuristic:
                                         "depth"),
     }
 
-    def __init__(self, registry=None, weights=None, past_cost=True):
-        if not isinstance(past_cost, bool):
-            raise ValueError(f"dqn option past_cost: expected true or false, got {past_cost!r}")
-        self.weights = None if weights is None else str(weights)
+    def __init__(self, registry=None, *, weights, past_cost):
+        self.weights = None if weights is None else str(weights)  # typed and checked by the option table
         self.past_cost = past_cost
         self._nets: dict = {}
         self._in_memory = None  # (network, config) of a network being trained
