@@ -404,4 +404,6 @@
     else if (k === "zoom" && +v > 0) cam.dist /= +v;
     else if (k === "center" && v && v.split(",").length === 3) cam.center = v.split(",").map(Number);
   }
+  // the first frame now, not on the next animation frame: headless dumps may come before any frame is scheduled
+  render();
 })();
