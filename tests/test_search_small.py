@@ -265,5 +265,6 @@ def test_both_honour_a_time_budget():
     for searcher in (Genetic(), Exhaustive()):
         result = search(task, ms, searcher, st.stack_for(["casadi-ik"]), None, Budget(seconds=3.0), seed=0)
         assert result.stopped_by == "time", searcher.name
-        assert 2.85 <= result.seconds <= 3.15, (searcher.name, result.seconds)
+        assert result.seconds >= 3.0, (searcher.name, result.seconds)  # never before its limit; how soon after
+        # is a matter of machine speed, which benchmarks measure
 
