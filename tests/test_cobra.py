@@ -17,6 +17,7 @@ from click.testing import CliRunner
 from modsyn import Arrangement, Robot, Task
 from modsyn.cli import main
 from modsyn.cobra import FREE_AXIS, CobraError, cobra_task, export_cobra, import_cobra
+from meshes import cube_stl
 
 SAMPLES = Path(__file__).parent / "fixtures" / "cobra"
 
@@ -144,23 +145,11 @@ def test_what_cannot_be_kept_is_refused_by_name(edit, words):
     assert words in str(e.value), str(e.value)
 
 
-def _cube_stl(path: Path, lo, hi):
-    """An ASCII STL of the box [lo, hi] (12 triangles)."""
-    V = [(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6), (0, 2, 6),
-             (0, 6, 4), (1, 5, 7), (1, 7, 3)]
-    out = ["solid cube"]
-    for f in faces:
-        out += [" facet normal 0 0 0", "  outer loop", *(f"   vertex {V[k][0]} {V[k][1]} {V[k][2]}" for k in f),
-                "  endloop", " endfacet"]
-    path.write_text("\n".join(out + ["endsolid cube"]) + "\n")
-
-
 def test_a_mesh_whose_file_exists_becomes_its_bounding_box(tmp_path):
     d = json.loads((SAMPLES / "PTP_2.json").read_text())
     (tmp_path / "assets").mkdir()
     # in millimetres, as the sample's scale 0.001 expects: 400 x 200 x 100 mm, centred at (100, 0, 50) mm
-    _cube_stl(tmp_path / "assets" / "DMU_125P_compress.stl", (-100, -100, 0), (300, 100, 100))
+    cube_stl(tmp_path / "assets" / "DMU_125P_compress.stl", (-100, -100, 0), (300, 100, 100))
     d["goals"] = d["goals"][:1]
     path = tmp_path / "PTP_2.json"
     path.write_text(json.dumps(d))

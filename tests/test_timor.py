@@ -17,6 +17,7 @@ from modsyn import Arrangement, ModuleSet, Robot, Task
 from modsyn.chain import Chain
 from modsyn.cli import main
 from modsyn.timor import TimorImportError, import_timor, load_timor_modules
+from meshes import cube_stl
 
 FIXTURE = Path(__file__).parent / "fixtures" / "timor_modules.json"
 ARM = "base > J_roll > J_roll-distal > tube_300 > J_pitch > J_pitch-distal > elbow > gripper"
@@ -189,18 +190,6 @@ def test_cli_from_timor(tmp_path):
     assert "J_roll" not in kept.names and "J_roll-distal" not in kept.names and "J_pitch" in kept.names
 
 
-def _cube_stl(path: Path, lo, hi):
-    """An ASCII STL of the box [lo, hi] (12 triangles)."""
-    V = [(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6), (0, 2, 6),
-             (0, 6, 4), (1, 5, 7), (1, 7, 3)]
-    out = ["solid cube"]
-    for f in faces:
-        out += [" facet normal 0 0 0", "  outer loop", *(f"   vertex {V[k][0]} {V[k][1]} {V[k][2]}" for k in f),
-                "  endloop", " endfacet"]
-    path.write_text("\n".join(out + ["endsolid cube"]) + "\n")
-
-
 def test_a_collision_mesh_whose_file_exists_is_kept_as_its_bounding_box(tmp_path):
     data = json.loads(FIXTURE.read_text())
     tube = next(m for m in data["modules"] if m["header"]["ID"] == "tube_300")
@@ -208,7 +197,7 @@ def test_a_collision_mesh_whose_file_exists_is_kept_as_its_bounding_box(tmp_path
     # connector) by a mesh of a 60 x 60 x 300 mm box with its corner at the mesh origin, scale 0.001, placed at
     # (-0.03, -0.03, -0.15): the box then has the cylinder's centre
     (tmp_path / "meshes").mkdir()
-    _cube_stl(tmp_path / "meshes" / "tube.stl", (0, 0, 0), (60, 60, 300))
+    cube_stl(tmp_path / "meshes" / "tube.stl", (0, 0, 0), (60, 60, 300))
     pose = np.eye(4)
     pose[:3, 3] = (-0.03, -0.03, -0.15)
     tube["bodies"][0]["collision"] = [{"type": "mesh", "parameters": {"file": "meshes/tube.stl", "scale": 0.001},
