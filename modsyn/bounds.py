@@ -187,6 +187,9 @@ class Pruner:
             tf.setTranslation(np.array(o.placement[:3, 3]))
             self.obstacles.append((o.coal(), tf))
         self.shapes = [[(coal_shape(s), s.origin.matrix) for s in m.shapes] for m in ms.modules]
+        # (closed segments' length, open segment's pose, no joint yet) of children not yet expanded: expanding one
+        # then needs no chain of its own; dropped when it is expanded
+        self._segments: dict[tuple, tuple] = {}
 
     def completions(self, arrangement: Arrangement) -> int:
         """How many complete arrangements start with `arrangement` (itself included when complete)."""
@@ -305,7 +308,9 @@ class Pruner:
         each child's reach is then the node's closed segments plus its open segment extended by the child."""
         ms, task = self.ms, self.task
         idx = node.indices
-        if idx:
+        if idx in self._segments:
+            closed, T_open, on_body0 = self._segments.pop(idx)
+        elif idx:
             chain = Chain.of(node)
             closed = float(sum(np.linalg.norm(F[:3, 3]) for F in chain.fixed[:-1]))
             T_open, on_body0 = chain.fixed[-1], chain.n_joints == 0
@@ -316,8 +321,10 @@ class Pruner:
             j = int(j)
             child = node.append(j)
             cost = task.cost(child)
+            T_child = T_open @ self.mats[j]
             # the same sum, in the same order, as Chain.of(child).reach
-            reach = closed + float(np.linalg.norm((T_open @ self.mats[j])[:3, 3]))
+            end = float(np.linalg.norm(T_child[:3, 3]))
+            reach = closed + end
             extra = self.least_extra_cost(j, length + 1, self.far - task.eps_p - reach)
             if not math.isfinite(extra):
                 yield child, cost, math.inf, "length"
@@ -330,6 +337,10 @@ class Pruner:
             if ms.is_end_effector[j] and self.use_torque and not self.torque_ok(child):
                 yield child, cost, math.inf, "torque"
                 continue
+            if not ms.is_end_effector[j]:
+                # the child's segments, for when it is expanded in turn (Chain.of's sums, in its order)
+                self._segments[child.indices] = ((reach, np.eye(4), False) if ms.is_actuator[j] else
+                                                 (closed, T_child, on_body0))
             yield child, cost, cost + extra, None
 
     def root_bound(self) -> float:

@@ -30,7 +30,8 @@ class TargetResult:
     joint_angles: np.ndarray           # URDF joint order (joint1..jointN)
     position_error: float              # m
     axis_error: float                  # 1 - n . n_EE
-    penetration: float = 0.0           # worst interpenetration depth (m) at joint_angles
+    penetration: float = 0.0           # worst interpenetration depth (m) at joint_angles (a fail-fast evaluation
+                                       # measures it only where a collision is the failure)
     torques: np.ndarray | None = None  # static joint torques (Nm), when an evaluator computed them
     failure: str = ""                  # why not reached: unreachable | collision | torque | motion | time
     alternatives: list = field(default_factory=list, repr=False)  # other pose solutions, not collision-checked
@@ -105,8 +106,13 @@ class EvaluatorStack:
         torque = self.get("torque")
         return float(torque.margin) if isinstance(torque, TorqueLimited) else 1.0
 
-    def evaluate(self, arrangement: Arrangement | Robot, task: Task, deadline: float | None = None) -> Evaluation:
-        """Run the stack; `deadline` (a time.perf_counter() value) bounds it, see the module docstring."""
+    def evaluate(self, arrangement: Arrangement | Robot, task: Task, deadline: float | None = None,
+                 fail_fast: Sequence[int] | None = None) -> Evaluation:
+        """Run the stack; `deadline` (a time.perf_counter() value) bounds it, see the module docstring.
+
+        `fail_fast`: the target indices most likely to fail first, for a caller that needs only the verdict.
+        Evaluators that accept it may stop at the first target not reached, leaving the rest not reached with
+        failure "skipped"; the verdict is the full evaluation's (see `casadi-ik`)."""
         t0 = time.perf_counter()
         # every evaluator sees the robot standing at the task's base pose
         robot = (arrangement if isinstance(arrangement, Robot) else Robot(arrangement)).for_task(task)
@@ -115,7 +121,9 @@ class EvaluatorStack:
             if result is not None and _past(deadline):
                 result = _cut_short(result)
                 break
-            kw = {"deadline": deadline} if deadline is not None and _takes_deadline(ev.evaluate) else {}
+            kw = {"deadline": deadline} if deadline is not None and _takes(ev.evaluate, "deadline") else {}
+            if fail_fast is not None and _takes(ev.evaluate, "fail_fast"):
+                kw["fail_fast"] = fail_fast
             result = _after(ev.evaluate(robot, task, result, **kw), result)
         self.evaluations += 1
         dt = time.perf_counter() - t0
@@ -128,16 +136,16 @@ class EvaluatorStack:
         pairs = [((a if isinstance(a, Robot) else Robot(a)).for_task(t), t) for a, t in pairs]
         first, rest = self.evaluators[0], self.evaluators[1:]
         if isinstance(first, BatchEvaluator):
-            kw = {"deadline": deadline} if deadline is not None and _takes_deadline(first.evaluate_many) else {}
+            kw = {"deadline": deadline} if deadline is not None and _takes(first.evaluate_many, "deadline") else {}
             results = first.evaluate_many(pairs, **kw)
         else:
-            kw = {"deadline": deadline} if deadline is not None and _takes_deadline(first.evaluate) else {}
+            kw = {"deadline": deadline} if deadline is not None and _takes(first.evaluate, "deadline") else {}
             results = [first.evaluate(r, t, None, **kw) for r, t in pairs]
         for ev in rest:
             if _past(deadline):
                 results = [_cut_short(r) for r in results]
                 break
-            kw = {"deadline": deadline} if deadline is not None and _takes_deadline(ev.evaluate) else {}
+            kw = {"deadline": deadline} if deadline is not None and _takes(ev.evaluate, "deadline") else {}
             results = [_after(ev.evaluate(r, t, prev, **kw), prev) for (r, t), prev in zip(pairs, results)]
         self.evaluations += len(pairs)
         dt = time.perf_counter() - t0
@@ -149,9 +157,9 @@ def _past(deadline: float | None) -> bool:
     return deadline is not None and time.perf_counter() >= deadline
 
 
-def _takes_deadline(method) -> bool:
+def _takes(method, keyword: str) -> bool:
     try:
-        return "deadline" in inspect.signature(method).parameters
+        return keyword in inspect.signature(method).parameters
     except (TypeError, ValueError):
         return False
 

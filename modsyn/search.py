@@ -21,6 +21,7 @@ import numpy as np
 from .arrangement import Arrangement
 from .evaluation import Evaluation, EvaluatorStack
 from .interfaces import Prepares
+from . import taskfile
 from .moduleset import ModuleSet
 from .task import Task
 
@@ -88,6 +89,13 @@ class SearchContext:
         self.proven: tuple[float, int] | None = None  # (seconds, evaluations) when the gap first closed
         self._t0 = time.perf_counter()
         self.stopped_by = "exhausted"
+        # per target, how often an evaluation failed it: the order of `evaluate(..., verdict=True)`
+        self._failures = np.zeros(len(task.targets), dtype=int)
+        self._distance = -np.linalg.norm(task.target_array[:, :3] - taskfile.base_point(task), axis=1)
+
+    def _likely_failures(self) -> list[int]:
+        """Target indices, most often failed first; before any failure (and among equals), the farthest first."""
+        return [int(i) for i in np.lexsort((self._distance, -self._failures))]
 
     def elapsed(self) -> float:
         return time.perf_counter() - self._t0
@@ -120,16 +128,24 @@ class SearchContext:
         """(best - bound) / bound, 0 when the best is proven optimal; None without a feasible robot or a bound."""
         return optimality_gap(None if self.best is None else self.best.cost, self.bound())
 
-    def evaluate(self, arrangement: Arrangement) -> Evaluation:
-        """Evaluate a complete robot; an arrangement already evaluated is answered from the cache, uncounted."""
+    def evaluate(self, arrangement: Arrangement, verdict: bool = False) -> Evaluation:
+        """Evaluate a complete robot; an arrangement already evaluated is answered from the cache, uncounted.
+
+        `verdict=True`, for a searcher that uses only feasible-or-not: the targets that failed most often so far
+        are tried first and the evaluation may stop at the first one not reached (the others: failure "skipped").
+        The verdict is the full evaluation's; an infeasible answer then carries less about its other targets."""
         if arrangement in self.cache:
             return self.cache[arrangement]
         if self.out_of_budget():
             raise BudgetExhausted
-        if self.budget.seconds is None:
-            ev = self.evaluator.evaluate(arrangement, self.task)
-        else:  # the evaluators look at the clock inside their batches: a huge task cannot overrun the budget
-            ev = self.evaluator.evaluate(arrangement, self.task, deadline=self._t0 + self.budget.seconds)
+        kw = {"fail_fast": self._likely_failures()} if verdict else {}
+        if self.budget.seconds is not None:
+            # the evaluators look at the clock inside their batches: a huge task cannot overrun the budget
+            kw["deadline"] = self._t0 + self.budget.seconds
+        ev = self.evaluator.evaluate(arrangement, self.task, **kw)
+        for i, t in enumerate(ev.targets):
+            if not t.reached and t.failure not in ("skipped", "time"):
+                self._failures[i] += 1
         if not ev.complete:  # the clock ran out inside the evaluation: keep what it found, uncached, and stop
             self.stopped_by = "time"
             if self.best_infeasible is None or ev.n_reached > self.best_infeasible.n_reached:

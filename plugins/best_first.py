@@ -73,7 +73,7 @@ class Frontier:
             self.closed.add(order)
             return None
         if node.complete:
-            ev = self.ctx.evaluate(node)
+            ev = self.ctx.evaluate(node, verdict=True)
             self.closed.add(order)
             return ev
         kids, bounds = [], []
@@ -119,7 +119,7 @@ class Sweep:
                 return None
             key, length, idx, node = self.heap[0]
             if node.complete:
-                ev = self.ctx.evaluate(node)  # popped only once evaluated: the bound stays certified
+                ev = self.ctx.evaluate(node, verdict=True)  # popped only once evaluated: the bound stays certified
                 heapq.heappop(self.heap)
                 return ev
             heapq.heappop(self.heap)
@@ -290,7 +290,7 @@ class Anytime(BestFirst):
                 continue
             ev = None
             if part == "neighbours":
-                ev = ctx.evaluate(queue[-1])
+                ev = ctx.evaluate(queue[-1], verdict=True)
                 queue.pop()
             elif part == "frontier":
                 while frontier[0] and ev is None:

@@ -68,15 +68,23 @@ class CasadiIK(Configurable):
             if nb >= n_boxes:
                 break
 
-    def evaluate(self, robot, task, previous=None, deadline=None) -> Evaluation:
-        return self.evaluate_many([(robot, task)], deadline)[0]
+    def evaluate(self, robot, task, previous=None, deadline=None, fail_fast=None) -> Evaluation:
+        return self.evaluate_many([(robot, task)], deadline, fail_fast)[0]
 
-    def evaluate_many(self, pairs, deadline=None) -> list[Evaluation]:
+    def evaluate_many(self, pairs, deadline=None, fail_fast=None) -> list[Evaluation]:
         """Evaluate several (robot, task) pairs in the same batched calls (the DQN's training episodes).
 
         The targets are solved in chunks of at most CHUNK_COLUMNS restarts, so that memory and the time between two
         looks at the clock stay bounded whatever the number of targets. Past `deadline` (a time.perf_counter()
-        value) the targets not yet solved are not reached (failure "time") and the evaluations are incomplete."""
+        value) the targets not yet solved are not reached (failure "time") and the evaluations are incomplete.
+
+        `fail_fast` (one pair only): target indices, most likely to fail first. The targets are solved in that
+        order in groups of 1, 2, 4, ... and the evaluation stops after the first group with a target not reached;
+        the targets after it are not attempted (failure "skipped"). A target's restarts and iterations do not depend
+        on which others share its batch, so the verdict (feasible or not) is the full evaluation's, at a fraction of
+        its cost when the first target tried fails."""
+        if fail_fast is not None and len(pairs) != 1:
+            raise ValueError("casadi-ik: fail_fast evaluates one robot")
         pairs = [(robot.for_task(task), task) for robot, task in pairs]  # at the task's base pose
         jm = _j_max(max(robot.n_joints for robot, _ in pairs))
         items, Qs, Ps = [], [], []  # an item is one (pair k, target i, restarts R): columns i*R..(i+1)*R of Qs[k]
@@ -94,22 +102,36 @@ class CasadiIK(Configurable):
             Q[:n] = rng.uniform(chain.lower[:, None], chain.upper[:, None], (n, len(targets) * R))
             Qs.append(Q)
             items.extend((k, i, R) for i in range(len(targets)))
-        checkers = [robot.collision_checker_for(task) for robot, task in pairs]
+        checkers = [_LazyChecker(robot, task) for robot, task in pairs]
         results: dict = {}
-        complete = True
-        for chunk in _chunks(items, CHUNK_COLUMNS):
+        complete, skipped = True, False
+        if fail_fast is None:
+            schedule = _chunks(items, CHUNK_COLUMNS)
+        else:
+            schedule = _growing([items[i] for i in _order(fail_fast, len(items))], CHUNK_COLUMNS)
+        for chunk in schedule:
             if _past(deadline):
                 complete = False
                 break
             complete = self._solve(chunk, pairs, checkers, Qs, Ps, jm, results, deadline) and complete
+            if fail_fast is not None and not all(results[(k, i)].reached for k, i, _ in chunk):
+                skipped = True
+                break
         datas = {}
         for k, i, R in items:
+            robot, task = pairs[k]
             if (k, i) not in results:
-                robot, task = pairs[k]
                 q = Qs[k][:robot.n_joints, i * R]
                 data = datas.setdefault(k, robot.model.createData())
                 ep, ea, er = task.targets[i].errors(robot.fk(q, data))
-                results[(k, i)] = TargetResult(False, q, ep, ea, 0.0, failure="time", orientation_error=er)
+                results[(k, i)] = TargetResult(False, q, ep, ea, 0.0, failure="skipped" if skipped else "time",
+                                               orientation_error=er)
+            elif not results[(k, i)].reached and results[(k, i)].penetration is None:
+                # the depth only for the final answer (the checks in between need none); a verdict only where a
+                # collision is why the target failed
+                r = results[(k, i)]
+                measure = fail_fast is None or r.failure == "collision"
+                results[(k, i)] = replace(r, penetration=checkers[k].penetration(r.joint_angles) if measure else 0.0)
         return [Evaluation(robot.arrangement, [results[(k, i)] for i in range(len(task.targets))],
                            task.cost(robot.arrangement), (self.name,), complete=complete)
                 for k, (robot, task) in enumerate(pairs)]
@@ -173,6 +195,12 @@ class CasadiIK(Configurable):
             for it, best in zip(retry, starts):
                 again = pick(it, X2[:, offset:offset + len(best)])
                 offset += len(best)
+                if not again.reached:
+                    checker, before = checkers[it[0]], results[it[:2]]
+                    again = replace(again, penetration=checker.penetration(again.joint_angles))
+                    if before.penetration is None:
+                        before = replace(before, penetration=checker.penetration(before.joint_angles))
+                    results[it[:2]] = before
                 if again.reached or again.penetration < results[it[:2]].penetration:
                     results[it[:2]] = again
         return True
@@ -237,13 +265,49 @@ class CasadiIK(Configurable):
             (ep, ea, er), q = winner
             return TargetResult(True, q, ep, ea, 0.0, alternatives=alternatives, orientation_error=er)
         (ep, ea, er), q = best_colliding if best_colliding is not None else scored[0]
-        return TargetResult(False, q, ep, ea, checker.penetration(q),
+        # penetration None: measured only if this stays the answer (evaluate_many), not at every check
+        return TargetResult(False, q, ep, ea, None,
                             failure="collision" if best_colliding is not None else "unreachable",
                             orientation_error=er)
 
 
+class _LazyChecker:
+    """A robot's collision checker, built on the first query: most restarts of an unreachable target never need
+    one, and building it (geometry model and data) costs as much as solving one target."""
+
+    def __init__(self, robot, task):
+        self.robot, self.task, self.checker = robot, task, None
+
+    def _get(self):
+        if self.checker is None:
+            self.checker = self.robot.collision_checker_for(self.task)
+        return self.checker
+
+    def collides(self, q) -> bool:
+        return self._get().collides(q)
+
+    def penetration(self, q) -> float:
+        return self._get().penetration(q)
+
+
 def _past(deadline) -> bool:
     return deadline is not None and time.perf_counter() >= deadline
+
+
+def _order(first, n: int) -> list[int]:
+    """The indices 0..n-1, those of `first` first in its order (repeats and others dropped), the rest after."""
+    seen = list(dict.fromkeys(int(i) for i in first if 0 <= int(i) < n))
+    rest = set(range(n)) - set(seen)
+    return seen + sorted(rest)
+
+
+def _growing(items, limit: int):
+    """Consecutive groups of 1, 2, 4, ... items (at most `limit` restarts each, at least one item)."""
+    start, size = 0, 1
+    while start < len(items):
+        group = items[start:start + size]
+        yield from _chunks(group, limit)
+        start, size = start + size, size * 2
 
 
 def _chunks(items, limit: int):

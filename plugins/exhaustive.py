@@ -68,7 +68,7 @@ class Exhaustive(Configurable):
             ctx.lower_bound = heap[0][0]
             _, _, idx, node = heapq.heappop(heap)
             if node.complete:
-                ev = ctx.evaluate(node)  # a budget that ends here leaves the bound published before the pop
+                ev = ctx.evaluate(node, verdict=True)  # a budget that ends here leaves the bound published before the pop
                 yield ev
                 if ev.feasible and self.stop_at_first:
                     ctx.lower_bound = ev.cost

@@ -54,7 +54,7 @@ def test_no_arrangement_is_evaluated_twice():
     stack = stack_for(("casadi-ik",))
     seen = []
     original = stack.evaluate
-    stack.evaluate = lambda a, t: (seen.append(a), original(a, t))[1]
+    stack.evaluate = lambda a, t, **kw: (seen.append(a), original(a, t, **kw))[1]
     search(task, ms, reg.searcher("best-first"), stack, reg.heuristic("none"), Budget(evaluations=len(evaluations)))
     assert len(seen) == len(set(seen)) == len(evaluations)  # the whole tree, each complete robot once
 

@@ -233,3 +233,36 @@ def test_obstacle_values_interface():
                                                      "axis": [1, 0, 0]}]}})
     again = Task.from_dict(task.to_dict())
     assert again.to_dict() == task.to_dict()
+
+
+def test_fail_fast_gives_the_full_verdict_and_the_same_answer_on_every_target_it_tried(hebi11, reg, rng, fk_targets):
+    """Targets of one arm (FK, some inside boxes' reach) evaluated on other arms: a fail-fast evaluation in any target
+    order agrees with the full one on feasible-or-not, and on each target it attempted gives the same result; the
+    targets after the first failing group are marked skipped and not reached."""
+    full_stack, fast_stack = EvaluatorStack([reg.evaluator("casadi-ik")]), EvaluatorStack([reg.evaluator("casadi-ik")])
+    source = Robot(random_arrangement(hebi11, rng, n_joints=5))
+    boxes = (Box((0.5, 0.5, 0.3), (0.2, 0.2, 0.2)),)
+    targets, _ = fk_targets(source, rng, 6, boxes)
+    task = Task(tuple(targets), boxes=boxes)
+    verdicts, skipped = [], 0
+    arms = [source.arrangement] + [random_arrangement(hebi11, rng, n_joints=int(rng.integers(2, 7)))
+                                   for _ in range(11)]
+    for a in arms:
+        full = full_stack.evaluate(a, task)
+        order = [int(i) for i in rng.permutation(len(targets))]
+        fast = fast_stack.evaluate(a, task, fail_fast=order)
+        assert fast.feasible == full.feasible
+        verdicts.append(full.feasible)
+        tried = [i for i, t in enumerate(fast.targets) if t.failure != "skipped"]
+        assert order[0] in tried
+        for i in tried:
+            assert fast.targets[i].reached == full.targets[i].reached
+            np.testing.assert_array_equal(fast.targets[i].joint_angles, full.targets[i].joint_angles)
+        for i in set(range(len(targets))) - set(tried):
+            assert not fast.targets[i].reached
+            skipped += 1
+        if not full.feasible:  # stopped at the first group (1, 2, 4, ... in order) holding a failure
+            first_fail = min(order.index(i) for i, t in enumerate(full.targets) if not t.reached)
+            group_end = next(2 ** k - 1 for k in range(1, 8) if 2 ** k - 1 > first_fail)
+            assert sorted(tried) == sorted(order[:min(group_end, len(order))])
+    assert True in verdicts and False in verdicts and skipped > 0  # both verdicts and some skipping were exercised

@@ -70,6 +70,7 @@ class LoadedNetwork:
 
     def __init__(self, net, config: dict, module_set):
         self.net, self.config, self.module_set = net, config, module_set
+        self._task = None  # (task, parameter versions, targets, grid features) of the last task scored
         self.universal = config.get("architecture", "one-hot") == "universal"
         if self.universal:
             if module_set.n_max > net.n_max:
@@ -85,25 +86,42 @@ class LoadedNetwork:
             raise ValueError(f"network trained for modules {config['modules']} (n_max {config['n_max']}), not for "
                              f"set {module_set.name} {list(module_set.names)}")
 
+    def _task_inputs(self, task):
+        """The targets and the grid's convolution features of a task: the same for every node of one search, and
+        the convolution is most of a forward pass, so they are computed once per task (the last one is kept)."""
+        # a network in training changes in place between validations: its parameters' versions are part of the key
+        version = tuple(p._version for p in self.net.conv.parameters())
+        if self._task is not None and self._task[0] is task and self._task[1] == version:
+            return self._task[2:]
+        torch = _torch()
+        local = task.in_base_frame()  # the networks were trained with the base at the origin
+        nt = len(local.targets)
+        t = torch.from_numpy(local.target_array.astype(np.float32))
+        with torch.no_grad():
+            if self.universal:
+                g = torch.from_numpy(np.array(encoding_of(local, kind=self.config.get("obstacles", "overlap"))))
+                g = self.net.conv(g[None].expand(nt, -1, -1, -1, -1))
+            else:
+                g = torch.from_numpy(np.array(local.occupancy())).expand(nt, -1, -1, -1)
+                g = self.net.conv(g.unsqueeze(1))
+        self._task = (task, version, t, g)
+        return t, g
+
     def q_values(self, arrangement, task) -> np.ndarray:
         """Masked Q-values (N_T x N_m) of appending each module to `arrangement`, one row per target."""
         torch = _torch()
-        task = task.in_base_frame()  # the networks were trained with the base at the origin
-        nt = len(task.targets)
-        t = torch.from_numpy(task.target_array.astype(np.float32))
+        t, g = self._task_inputs(task)
+        nt = len(t)
         mask = torch.from_numpy(arrangement.valid_next()).expand(nt, -1)
         with torch.no_grad():
             if self.universal:
                 seq = np.zeros((self.net.n_max, self.module_features.shape[1]), dtype=np.float32)
                 seq[:len(arrangement)] = self.module_features[list(arrangement.indices)]
-                g = torch.from_numpy(np.array(encoding_of(task, kind=self.config.get("obstacles", "overlap"))))
-                g = g[None].expand(nt, -1, -1, -1, -1)
-                q = self.net(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
-                             self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g)
+                q = self.net.scores(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
+                                    self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g)
             else:
                 a = torch.from_numpy(np.array(arrangement.one_hot)).expand(nt, -1, -1)
-                g = torch.from_numpy(np.array(task.occupancy())).expand(nt, -1, -1, -1)
-                q = self.net(a, t, g)
+                q = self.net.scores(a, t, g)
             return masked(q, mask).numpy()
 
 

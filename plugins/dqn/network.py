@@ -56,8 +56,11 @@ def build_network(n_max: int, n_modules: int, grid_shape=(5, 5, 5), hidden=256, 
             )
 
         def forward(self, arrangement, target, grid):
-            g = self.conv(grid.unsqueeze(1))
-            return self.head(torch.cat([arrangement.flatten(1), target, g], dim=1))
+            return self.scores(arrangement, target, self.conv(grid.unsqueeze(1)))
+
+        def scores(self, arrangement, target, grid_features):
+            """`forward` from the grid's convolution features (`conv`), which one task shares across every call."""
+            return self.head(torch.cat([arrangement.flatten(1), target, grid_features], dim=1))
 
     return OneHotQNetwork()
 
@@ -89,6 +92,10 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
         def forward(self, sequence, kit, kit_valid, torque, target, grid):
             """sequence B x n_max x F (zero rows past the arrangement's end), kit B x M x F, kit_valid B x M,
             torque B, target B x 6, grid B x 2 x 5 x 5 x 5 -> Q B x M (unmasked)."""
+            return self.scores(sequence, kit, kit_valid, torque, target, self.conv(grid))
+
+        def scores(self, sequence, kit, kit_valid, torque, target, grid_features):
+            """`forward` from the grid's convolution features (`conv`), which one task shares across every call."""
             e_kit = self.encode(kit)
             valid = kit_valid.unsqueeze(-1).to(e_kit.dtype)
             count = valid.sum(1).clamp(min=1.0)
@@ -98,7 +105,7 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             e_seq = self.encode(sequence) * present
             reach = torch.linalg.vector_norm(sequence[..., 5:8], dim=-1).sum(1, keepdim=True)
             x = torch.cat([e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.unsqueeze(1).float(),
-                           target, self.conv(grid)], dim=1)
+                           target, grid_features], dim=1)
             h = self.state_to_score(self.trunk(x))
             return self.score(torch.relu(h.unsqueeze(1) + self.module_to_score(e_kit))).squeeze(-1)
 
