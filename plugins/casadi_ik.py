@@ -126,12 +126,12 @@ class CasadiIK(Configurable):
                 ep, ea, er = task.targets[i].errors(robot.fk(q, data))
                 results[(k, i)] = TargetResult(False, q, ep, ea, 0.0, failure="skipped" if skipped else "time",
                                                orientation_error=er)
-            elif not results[(k, i)].reached and results[(k, i)].penetration is None:
-                # the depth only for the final answer (the checks in between need none); a verdict only where a
+            elif fail_fast is None or results[(k, i)].failure == "collision":
+                # the depth only for the final answer (the checks in between need none); for a verdict only where a
                 # collision is why the target failed
-                r = results[(k, i)]
-                measure = fail_fast is None or r.failure == "collision"
-                results[(k, i)] = replace(r, penetration=checkers[k].penetration(r.joint_angles) if measure else 0.0)
+                results[(k, i)] = _with_depth(checkers[k], results[(k, i)])
+            elif results[(k, i)].penetration is None:
+                results[(k, i)] = replace(results[(k, i)], penetration=0.0)
         return [Evaluation(robot.arrangement, [results[(k, i)] for i in range(len(task.targets))],
                            task.cost(robot.arrangement), (self.name,), complete=complete)
                 for k, (robot, task) in enumerate(pairs)]
@@ -195,14 +195,10 @@ class CasadiIK(Configurable):
             for it, best in zip(retry, starts):
                 again = pick(it, X2[:, offset:offset + len(best)])
                 offset += len(best)
-                if not again.reached:
-                    checker, before = checkers[it[0]], results[it[:2]]
-                    again = replace(again, penetration=checker.penetration(again.joint_angles))
-                    if before.penetration is None:
-                        before = replace(before, penetration=checker.penetration(before.joint_angles))
-                    results[it[:2]] = before
-                if again.reached or again.penetration < results[it[:2]].penetration:
-                    results[it[:2]] = again
+                if not again.reached:  # keep the shallower of the two answers
+                    before, again = (_with_depth(checkers[it[0]], r) for r in (results[it[:2]], again))
+                    again = again if again.penetration < before.penetration else before
+                results[it[:2]] = again
         return True
 
     @staticmethod
@@ -288,6 +284,11 @@ class _LazyChecker:
 
     def penetration(self, q) -> float:
         return self._get().penetration(q)
+
+
+def _with_depth(checker, r: TargetResult) -> TargetResult:
+    """`r` with its penetration measured, where it is not yet."""
+    return r if r.penetration is not None else replace(r, penetration=checker.penetration(r.joint_angles))
 
 
 def _past(deadline) -> bool:

@@ -108,8 +108,6 @@ def run_one(spec: dict) -> dict:
     if warm_key not in _worker["warm"]:
         warmup = _warm_up(ms, stack, heuristic, task)
         _worker["warm"].add(warm_key)
-    if "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(1)
     b = spec["budget"]
     result = search(task, ms, searcher, stack, heuristic, Budget(b["seconds"], b["evaluations"], b.get("first", False)),
                     spec["seed"])

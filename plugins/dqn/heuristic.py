@@ -29,15 +29,10 @@ from modsyn.interfaces import Configurable, Option
 from modsyn.occupancy import encoding_of
 
 from .features import KitArrays, module_features
-from .network import load_network, masked
+from .network import _torch, load_network, masked
 
 WEIGHTS = Path(__file__).parent / "weights"
 UNIVERSAL = "universal"
-
-
-def _torch():
-    import torch
-    return torch
 
 
 def weights_path(name: str) -> Path:

@@ -24,7 +24,11 @@ OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}  # Task.occupancy (the paper's), 
 
 
 def _torch():
+    """torch, on one thread: these networks are small, so a second thread costs more than it gives (on a loaded
+    2-core machine its spin-waits slowed a search many times over), and the IK wants the other core."""
     import torch
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
     return torch
 
 

@@ -175,11 +175,11 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
           **overrides) -> dict:
     """Train into `out` (random kits, or the catalogue `module_set`: a name or a ModuleSet); returns the summary
     written to training.json. `validation_pairs` replaces the generated (catalogue, task) validation pairs."""
-    import torch
     from tqdm import tqdm
 
     from .heuristic import DQNHeuristic, _resolve
-    from .network import build_universal, load_checkpoint, load_network, masked, save_checkpoint
+    from .network import _torch, build_universal, load_checkpoint, load_network, masked, save_checkpoint
+    torch = _torch()  # on one thread
 
     reg = registry()
     fixed = reg.module_set(module_set) if isinstance(module_set, str) else module_set
@@ -190,7 +190,6 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(1)  # small networks: threads cost more than they give, and IK wants the other core
     rng = np.random.default_rng(cfg.seed)
     from modsyn.occupancy import ENCODINGS
     if cfg.obstacles not in ENCODINGS:
