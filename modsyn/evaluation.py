@@ -8,6 +8,11 @@ Budgets: an evaluator whose `evaluate` (and `evaluate_many`) accepts a `deadline
 value) gets the stack's deadline and stops there, returning an Evaluation with `complete=False` whose unsolved targets
 are not reached (failure "time"). The stack skips the evaluators after a deadline has passed, and then counts no
 target as reached that not every evaluator has checked, so an incomplete evaluation never claims more than it knows.
+
+Verdicts: an evaluator whose `evaluate` accepts a `fail_fast` keyword (target indices, most likely to fail first)
+may stop at the first target it cannot reach and mark the targets it did not attempt not reached, failure "skipped";
+its verdict (feasible or not) must be the one a full evaluation gives. Searchers that use only the verdict ask for it
+(`SearchContext.evaluate(..., verdict=True)`); an evaluator without the keyword evaluates every target.
 """
 from __future__ import annotations
 

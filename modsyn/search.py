@@ -18,10 +18,10 @@ from typing import Callable
 
 import numpy as np
 
+from . import taskfile
 from .arrangement import Arrangement
 from .evaluation import Evaluation, EvaluatorStack
 from .interfaces import Prepares
-from . import taskfile
 from .moduleset import ModuleSet
 from .task import Task
 
