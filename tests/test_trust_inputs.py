@@ -329,11 +329,13 @@ def test_chunked_ik_gives_the_answers_of_one_batch(reg, hebi11, monkeypatch):
 
 def test_ten_thousand_targets_search_honours_its_time_limit(reg, hebi11):
     task = _many_targets(10_000)
-    stack = EvaluatorStack([reg.evaluator("casadi-ik")])
-    result = search(task, hebi11, reg.searcher("best-first"), stack, reg.heuristic("none"), Budget(seconds=2))
-    # stopped by its clock inside an evaluation (targets left with failure "time"), not after the whole task: how
-    # soon after the limit is a speed, measured by bench/time_limit.py
-    assert result.stopped_by == "time"
+    # best-first asks for verdicts, which stop at a robot's first failing target; genetic evaluates every target
+    for name, heuristic in (("best-first", reg.heuristic("none")), ("genetic", None)):
+        stack = EvaluatorStack([reg.evaluator("casadi-ik")])
+        result = search(task, hebi11, reg.searcher(name), stack, heuristic, Budget(seconds=2))
+        assert result.stopped_by == "time", name
+    # genetic's full evaluation of the 10,000 targets was stopped by the clock inside (targets left with failure
+    # "time"), not after the whole task: how soon after the limit is a speed, measured by bench/time_limit.py
     answer = result.answer
     assert answer is not None and not answer.complete and len(answer.targets) == 10_000
     assert sum(t.failure == "time" for t in answer.targets) > 0
