@@ -117,15 +117,23 @@ class CasadiIK(Configurable):
             if fail_fast is not None and not all(results[(k, i)].reached for k, i, _ in chunk):
                 skipped = True
                 break
-        datas = {}
+        datas, poses = {}, {}
         for k, i, R in items:
             robot, task = pairs[k]
-            if (k, i) not in results:
+            if (k, i) not in results and skipped:
+                # not attempted: every such target is reported at one configuration, so a 10,000-target verdict
+                # costs one FK here, not one per target
+                if k not in poses:
+                    q = Qs[k][:robot.n_joints, i * R]
+                    poses[k] = (q, robot.fk(q, robot.model.createData()))
+                q, pose = poses[k]
+                ep, ea, er = task.targets[i].errors(pose)
+                results[(k, i)] = TargetResult(False, q, ep, ea, 0.0, failure="skipped", orientation_error=er)
+            elif (k, i) not in results:
                 q = Qs[k][:robot.n_joints, i * R]
                 data = datas.setdefault(k, robot.model.createData())
                 ep, ea, er = task.targets[i].errors(robot.fk(q, data))
-                results[(k, i)] = TargetResult(False, q, ep, ea, 0.0, failure="skipped" if skipped else "time",
-                                               orientation_error=er)
+                results[(k, i)] = TargetResult(False, q, ep, ea, 0.0, failure="time", orientation_error=er)
             elif fail_fast is None or results[(k, i)].failure == "collision":
                 # the depth only for the final answer (the checks in between need none); for a verdict only where a
                 # collision is why the target failed
