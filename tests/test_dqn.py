@@ -15,6 +15,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from modsyn import Arrangement, Robot, Target, Task
+from modsyn.occupancy import encoding_of
+from modsyn.task import Box, Grid, random_task
 from modsyn.arrangement import random_arrangement
 from modsyn.evaluation import EvaluatorStack
 from modsyn.module import Joint, Module
@@ -26,7 +28,7 @@ from modsyn_plugins.dqn import train as dqn_train
 from modsyn_plugins.dqn.features import FEATURES, KitArrays, masks, module_features
 from modsyn_plugins.dqn.heuristic import WEIGHTS, DQNHeuristic, weights_path
 from modsyn_plugins.dqn.network import (build_network, build_universal, load_checkpoint, load_network,
-                                        save_checkpoint)
+                                        save_checkpoint, widen_to_overlap)
 
 UNIVERSAL_CONFIG = {**dqn_train.network_config(dqn_train.Config())}
 
@@ -307,6 +309,53 @@ def test_training_for_one_catalogue_beats_the_untrained_network(tmp_path):
     assert record["stats"]["best_validation"]["episodes"] == best["episodes"]
 
 
+def test_the_widened_paper_network_scores_protocol_tasks_as_before_and_sees_a_thin_board(hebi11):
+    """Widening the shipped one-hot network to the overlap encoding keeps every Q-value on protocol tasks (their
+    voxels are the network grid's), and a 2 cm board that misses every voxel centre, invisible to the paper's input,
+    changes the widened network's scores and gives it a gradient, so fine-tuning can learn what it means."""
+    net, record = load_network(weights_path("hebi-11"))
+    assert record["config"]["obstacles"] == "centres"
+    old = DQNHeuristic.with_network(net, record["config"])
+    new = DQNHeuristic.with_network(widen_to_overlap(net).eval(), {**record["config"], "obstacles": "overlap"})
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        task, a = random_task(rng, 5, 10), random_prefix(hebi11, rng)
+        assert task.grid.occupied
+        np.testing.assert_allclose(new.q_values(a, task), old.q_values(a, task), rtol=0, atol=1e-6)
+    free = Task(TASK.targets)
+    board = Task(TASK.targets, Grid(), (Box([0.0, 0.0, 0.31], [1.2, 1.2, 0.02]),))  # voxel centres: z = 0.25, 0.5
+    a = Arrangement(hebi11)
+    np.testing.assert_array_equal(old.q_values(a, board), old.q_values(a, free))  # the paper's input misses it
+    assert np.abs(new.q_values(a, board) - new.q_values(a, free))[:, a.valid_next()].max() > 1e-3
+    wide = widen_to_overlap(net)
+    grid = torch.from_numpy(np.array(encoding_of(board.in_base_frame())))[None]
+    one_hot = torch.from_numpy(np.array(a.one_hot))[None]
+    target = torch.from_numpy(board.in_base_frame().target_array[:1].astype(np.float32))
+    wide(one_hot, target, grid)[0, torch.from_numpy(a.valid_next())].sum().backward()
+    assert wide.conv[0].weight.grad.abs().amax(dim=(0, 2, 3, 4)).min() > 0  # both channels learn from it
+
+
+def test_fine_tuning_the_paper_network_keeps_its_form_and_its_catalogue(tmp_path, hebi11):
+    out = tmp_path / "run"
+    dqn_train.train(hebi11, out, episodes=128, progress=False, init="hebi-11", episodes_per_batch=32,
+                    workcell_share=0.5, workcell_pool=4, curriculum_episodes=0, validation_pairs=[(hebi11, TASK)],
+                    validation_evaluations=2)
+    net, record = load_network(out / "last.pt")
+    assert (net.architecture, record["config"]["obstacles"]) == ("one-hot", "overlap")
+    assert record["config"]["modules"] == list(hebi11.names)
+    start = widen_to_overlap(load_network(weights_path("hebi-11"))[0]).state_dict()
+    assert any(not torch.equal(v, start[k]) for k, v in net.state_dict().items())  # it was trained
+    h = registry().heuristic("dqn", weights=str(out / "last.pt"))
+    q = h.q_values(Arrangement(hebi11), TASK)
+    valid = Arrangement(hebi11).valid_next()
+    assert np.all(np.isfinite(q[:, valid])) and np.all(np.isneginf(q[:, ~valid]))
+    with pytest.raises(ValueError, match="only on the catalogue it was trained for"):
+        dqn_train.train("hebi-16-torque", tmp_path / "other", episodes=32, progress=False, init="hebi-11")
+    with pytest.raises(ValueError, match="obstacles=overlap"):
+        dqn_train.train(hebi11, tmp_path / "centres", episodes=32, progress=False, init="hebi-11",
+                        obstacles="centres")
+
+
 # -- shipped networks -----------------------------------------------------------------------------------------------
 SHIPPED = sorted(p.stem for p in WEIGHTS.glob("*.pt"))
 
@@ -344,7 +393,7 @@ def test_shipped_network_repeats_its_recorded_validation(set_name):
     cfg, best = record["config"], record["best_validation"]
     tasks = dqn_train.validation_set(cfg["validation_seed"], cfg["validation_count"], cfg["validation_targets"],
                                      cfg["max_obstacles"])
-    if cfg.get("architecture") == "universal":  # trained for one catalogue, named in its record, workcells too
+    if "validation_workcells" in cfg:  # trained by today's trainer for one catalogue (named in its record), workcells too
         ms = reg.module_set(record["module_set"])
         pairs = [(ms, t) for t in tasks] + dqn_train.validation_workcells(
             cfg["validation_seed"], cfg["validation_workcells"], cfg["validation_targets"], [ms])

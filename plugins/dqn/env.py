@@ -183,16 +183,31 @@ def sequence_features(kits: KitArrays, seqs: np.ndarray, lengths: np.ndarray, n_
 
 @dataclass
 class Batch:
-    """Network inputs of B states, as tensors."""
+    """Network inputs of B states, as tensors; the module sequences too, for a one-hot network (one catalogue, whose
+    module indices are its kit rows)."""
     sequence: object
     kit: object
     kit_valid: object
     torque: object
     target: object
     grid: object
+    seqs: np.ndarray
+    lengths: np.ndarray
 
     def q(self, net):
+        if net.architecture == "one-hot":
+            return net(self.one_hot(net.n_max, net.n_modules), self.target, self.grid)
         return net(self.sequence, self.kit, self.kit_valid, self.torque, self.target, self.grid)
+
+    def one_hot(self, n_max: int, n_modules: int):
+        """B x n_max x n_modules: row i one-hot over the i-th module, zero rows after the arrangement
+        (`Arrangement.one_hot`)."""
+        from .network import _torch
+        out = np.zeros((len(self.seqs), n_max, n_modules), dtype=np.float32)
+        steps = np.arange(self.seqs.shape[1])[None, :]
+        rows, cols = np.nonzero(steps < self.lengths[:, None])
+        out[rows, cols, self.seqs[rows, cols]] = 1.0
+        return _torch().from_numpy(out)
 
 
 def used_width(kits: KitArrays) -> int:
@@ -207,7 +222,8 @@ def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int
                  torch.from_numpy(np.ascontiguousarray(kits.valid[:, :m])),
                  torch.from_numpy(kits.torque.astype(np.float32)),
                  torch.from_numpy(np.asarray(targets, dtype=np.float32)),
-                 torch.from_numpy(np.asarray(grids, dtype=np.float32).reshape(-1, 2, 5, 5, 5)))
+                 torch.from_numpy(np.asarray(grids, dtype=np.float32).reshape(-1, 2, 5, 5, 5)),
+                 np.asarray(seqs), np.asarray(lengths))
 
 
 def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, torch,

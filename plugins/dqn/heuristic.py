@@ -96,6 +96,9 @@ class LoadedNetwork:
             if self.universal:
                 g = torch.from_numpy(np.array(encoding_of(local, kind=self.config.get("obstacles", "overlap"))))
                 g = self.net.conv(g[None].expand(nt, -1, -1, -1, -1))
+            elif self.config.get("obstacles", "centres") == "overlap":
+                g = torch.from_numpy(np.array(encoding_of(local)))
+                g = self.net.conv(g[None].expand(nt, -1, -1, -1, -1))
             else:
                 g = torch.from_numpy(np.array(local.occupancy())).expand(nt, -1, -1, -1)
                 g = self.net.conv(g.unsqueeze(1))

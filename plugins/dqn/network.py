@@ -1,7 +1,9 @@
 """The Q-networks and their files.
 
 `OneHotQNetwork` is the paper's (figure 4): the arrangement as n_max one-hot rows over one catalogue, so it serves
-only the catalogue it was trained for. `UniversalQNetwork` takes modules by their features (`features.py`): the state
+only the catalogue it was trained for. It reads obstacles as the paper did (`centres`: 1 where a voxel's centre is
+inside an obstacle) or by exact overlap (`overlap`, `modsyn.occupancy`); `widen_to_overlap` turns a trained `centres`
+network into an `overlap` one that scores every protocol task as before, the start of its fine-tuning on workcells. `UniversalQNetwork` takes modules by their features (`features.py`): the state
 is the arrangement as a sequence of module feature vectors padded to n_max, plus a summary of the whole catalogue
 (mean and max of its module embeddings, so the network knows what it could still add); each candidate module is
 scored from its own features. Nothing depends on a module's index or name, so permuting or renaming a catalogue
@@ -38,7 +40,7 @@ def _conv(torch, channels_in: int, channels: int):
                          nn.Conv3d(channels, channels, 3, stride=2, padding=1), nn.ReLU(), nn.Flatten())
 
 
-def build_network(n_max: int, n_modules: int, grid_shape=(5, 5, 5), hidden=256, channels=16):
+def build_network(n_max: int, n_modules: int, grid_shape=(5, 5, 5), hidden=256, channels=16, obstacles="centres"):
     """The paper's network: Conv3D over the grid, fully connected ReLU layers over [one-hot, target, grid]."""
     torch = _torch()
     nn = torch.nn
@@ -49,9 +51,10 @@ def build_network(n_max: int, n_modules: int, grid_shape=(5, 5, 5), hidden=256, 
         def __init__(self):
             super().__init__()
             self.n_max, self.n_modules, self.grid_shape = n_max, n_modules, tuple(grid_shape)
-            self.conv = _conv(torch, 1, channels)
+            self.obstacle_channels = OBSTACLE_INPUTS[obstacles]
+            self.conv = _conv(torch, self.obstacle_channels, channels)
             with torch.no_grad():
-                n_conv = self.conv(torch.zeros(1, 1, *grid_shape)).shape[1]
+                n_conv = self.conv(torch.zeros(1, self.obstacle_channels, *grid_shape)).shape[1]
             self.head = nn.Sequential(
                 nn.Linear(n_max * n_modules + 6 + n_conv, hidden), nn.ReLU(),
                 nn.Linear(hidden, hidden), nn.ReLU(),
@@ -60,13 +63,34 @@ def build_network(n_max: int, n_modules: int, grid_shape=(5, 5, 5), hidden=256, 
             )
 
         def forward(self, arrangement, target, grid):
-            return self.scores(arrangement, target, self.conv(grid.unsqueeze(1)))
+            """arrangement B x n_max x n_modules, target B x 6, grid B x 5 x 5 x 5 (`centres`) or B x 2 x 5 x 5 x 5."""
+            return self.scores(arrangement, target, self.conv(grid.unsqueeze(1) if grid.dim() == 4 else grid))
 
         def scores(self, arrangement, target, grid_features):
             """`forward` from the grid's convolution features (`conv`), which one task shares across every call."""
             return self.head(torch.cat([arrangement.flatten(1), target, grid_features], dim=1))
 
     return OneHotQNetwork()
+
+
+def widen_to_overlap(net):
+    """An `overlap` copy of a `centres` one-hot network: half of the first convolution's weights go to the
+    `fraction` channel and half to `touched`. On protocol tasks, whose voxels are the network grid's, both channels
+    are exactly the old 0/1 input, so every Q-value stays (up to float summation order). A thin board that misses
+    every voxel centre, which the old input lost, now reads as a voxel at least half full, and fine-tuning learns
+    the rest. (All of it on `fraction` would not do: the trained network's first ReLUs stay off for a board filling
+    8 % of a voxel, so it would neither see the board nor get a gradient from it.)"""
+    torch = _torch()
+    if net.obstacle_channels != OBSTACLE_INPUTS["centres"]:
+        raise ValueError("only a network reading obstacles at voxel centres can be widened")
+    first = net.conv[0]
+    wide = build_network(net.n_max, net.n_modules, net.grid_shape, net.head[0].out_features, first.out_channels,
+                         "overlap")
+    state = net.state_dict()
+    w = state["conv.0.weight"]
+    state["conv.0.weight"] = torch.cat([w / 2, w / 2], dim=1)  # halving is exact in binary floating point
+    wide.load_state_dict(state)
+    return wide
 
 
 def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channels: int = 16, grid_shape=(5, 5, 5)):
@@ -161,6 +185,14 @@ def load_checkpoint(path: Path) -> tuple[dict, dict]:
     return tensors, record
 
 
+def obstacle_input(cfg: dict) -> str:
+    """The obstacle input a one-hot configuration names (the paper's `centres` when it names none)."""
+    kind = cfg.get("obstacles", "centres")
+    if kind not in OBSTACLE_INPUTS:
+        raise ValueError(f"checkpoint configuration: obstacles {kind!r} is not one of {', '.join(OBSTACLE_INPUTS)}")
+    return kind
+
+
 def network_from_config(cfg: dict):
     """An untrained network of the architecture a configuration names."""
     try:
@@ -169,7 +201,7 @@ def network_from_config(cfg: dict):
             return build_universal(int(cfg["n_max"]), int(cfg["embed"]), int(cfg["hidden"]), int(cfg["channels"]))
         if arch == "one-hot":
             return build_network(int(cfg["n_max"]), len(cfg["modules"]), tuple(int(g) for g in cfg["grid_shape"]),
-                                 int(cfg["hidden"]), int(cfg["channels"]))
+                                 int(cfg["hidden"]), int(cfg["channels"]), obstacle_input(cfg))
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"checkpoint configuration: bad or missing field {e}") from None
     raise ValueError(f"checkpoint configuration: architecture {arch!r} is not one of {', '.join(ARCHITECTURES)}")

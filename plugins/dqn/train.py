@@ -6,7 +6,9 @@ random boxes, or a workcell of `modsyn.workcell` with one of its targets), build
 finished robots in one batched IK call (locally, or as Ray tasks with `ray`), store the episodes, add hindsight (HER)
 and FK-augmented copies whose targets the robot provably reaches, then take double-DQN gradient steps on transitions
 sampled from the replay buffer. Every so often the whole graph search (best-first + this network) runs on fixed
-validation tasks; its score picks the checkpoint kept (`best.pt`). `init` starts from a trained network (warm start).
+validation tasks; its score picks the checkpoint kept (`best.pt`). `init` starts from a trained network (warm start):
+a universal one, or the paper's one-hot network of the catalogue being trained, which keeps its form and is widened
+to the exact-overlap obstacle input first (`network.widen_to_overlap`: it starts from the scores it had).
 
 Rewards (eq. 7-8), gamma = 1: adding module m gives -scale * (w_J N_J(m) + w_M M(m)); the end-effector adds
 reach(A', T) in {0, 1}. The curriculum `scale` and the number of obstacles grow from 0 to full over the first
@@ -178,7 +180,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     from tqdm import tqdm
 
     from .heuristic import DQNHeuristic, _resolve
-    from .network import _torch, build_universal, load_checkpoint, load_network, masked, save_checkpoint
+    from .network import (OBSTACLE_INPUTS, _torch, load_checkpoint, load_network, masked, network_from_config,
+                          save_checkpoint, widen_to_overlap)
     torch = _torch()  # on one thread
 
     reg = registry()
@@ -197,13 +200,30 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     if fixed is not None and fixed.n_max > cfg.n_max:
         raise ValueError(f"set {fixed.name}: n_max {fixed.n_max} exceeds the network's {cfg.n_max}")
 
-    def new_net():
-        return build_universal(cfg.n_max, cfg.embed, cfg.hidden, cfg.channels)
-    net, target_net = new_net(), new_net()
+    config_blob = network_config(cfg)
+    init_net = None
     if cfg.init:
         init_net, init_record = load_network(_resolve(cfg.init))
-        if init_record["config"].get("architecture") != "universal":
-            raise ValueError(f"--init {cfg.init}: only a universal network can be fine-tuned")
+        if init_net.architecture == "one-hot":
+            # the paper's network of one catalogue: fine-tuned on it alone, reading obstacles by exact overlap (a
+            # `centres` network is widened first, so it starts from the scores it had)
+            known = init_record["config"]
+            if fixed is None or known["modules"] != list(fixed.names):
+                raise ValueError(f"--init {cfg.init}: a one-hot network is fine-tuned only on the catalogue it was "
+                                 f"trained for ({', '.join(known['modules'])}); name it with --set")
+            if cfg.obstacles != "overlap":
+                raise ValueError(f"--init {cfg.init}: a one-hot network is fine-tuned with obstacles=overlap")
+            if init_net.obstacle_channels != OBSTACLE_INPUTS["overlap"]:
+                init_net = widen_to_overlap(init_net)
+            cfg.n_max, cfg.hidden, cfg.channels = init_net.n_max, init_net.head[0].out_features, \
+                init_net.conv[0].out_channels
+            config_blob = {**asdict(cfg), "architecture": "one-hot", "modules": list(fixed.names),
+                           "grid_shape": list(init_net.grid_shape), "obstacles": "overlap"}
+
+    def new_net():
+        return network_from_config(config_blob)
+    net, target_net = new_net(), new_net()
+    if init_net is not None:
         net.load_state_dict(init_net.state_dict())
     target_net.load_state_dict(net.state_dict())
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
@@ -212,7 +232,6 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     batches_alive = cfg.buffer_episodes // cfg.episodes_per_batch + 2
     store = env.KitStore(batches_alive * cfg.kits_per_batch, cfg.max_modules)
     stats = {"episodes": 0, "gradient_steps": 0, "seconds": 0.0, "best_validation": None, "validations": []}
-    config_blob = network_config(cfg)
 
     last = out / "last.pt"
     if resume and last.exists():
@@ -234,7 +253,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         if cfg.validation_workcells:
             validation_pairs += validation_workcells(cfg.validation_seed, cfg.validation_workcells,
                                                      cfg.validation_targets, [fixed] if fixed else kits)
-    heuristic = DQNHeuristic.with_network(net, network_config(cfg))
+    heuristic = DQNHeuristic.with_network(net, config_blob)
 
     if cfg.ray:
         from .distributed import RayEvaluator
