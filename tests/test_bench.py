@@ -429,6 +429,17 @@ def test_report_ratios_and_means_over_sets_found(tmp_path):
         ("best-first+dqn", "a", "true"), ("best-first+dqn", "b", "true"), ("best-first+dqn", "c", "false")]
 
 
+def test_a_method_naming_a_weights_path_keeps_its_runs(tmp_path):
+    """A method label may hold a path; its runs are one directory deep like any other and reported under the label."""
+    from modsyn.bench import build_report, write_run
+    method = "best-first+dqn[weights=/tmp/run%1/best.pt]"
+    for task in ("a", "b"):
+        assert write_run(tmp_path, fake_run(method, task, (1.0, 2, 0.5))).parent.parent == tmp_path / "runs" / "hebi-11"
+    build_report(tmp_path)
+    rows = read_csv(tmp_path / "runs.csv")
+    assert [(r["method"], r["task"]) for r in rows] == [(method, "a"), (method, "b")]
+
+
 def test_anytime_curves_are_steps_missing_before_the_first():
     from modsyn.bench import anytime_curves
     runs = [fake_run("genetic", "a", (1.0, 3, 0.9), [(4.0, 9, 0.5)]), fake_run("genetic", "b")]

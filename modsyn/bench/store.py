@@ -21,7 +21,13 @@ Warn = Callable[[str], None]
 
 def run_path(out: Path, spec: dict) -> Path:
     set_dir = Path(spec["set"]).stem if Path(spec["set"]).suffix in (".json", ".yaml", ".yml") else spec["set"]
-    return Path(out) / "runs" / set_dir / spec["method"] / f"{spec['task']}.json"
+    return Path(out) / "runs" / set_dir / method_dir(spec["method"]) / f"{spec['task']}.json"
+
+
+def method_dir(method: str) -> str:
+    """A method label as one directory name: a label may name a weights file (`best-first+dqn[weights=RUN/best.pt]`),
+    whose slashes would otherwise nest directories that the reader never finds."""
+    return method.replace("%", "%25").replace("/", "%2F")
 
 
 def write_run(out: Path, record: dict) -> Path:
