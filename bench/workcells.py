@@ -1,11 +1,11 @@
 """The workcell benchmark (BENCHMARKS.md, "Workcells"): every family, both catalogues, best-first + dqn vs genetic.
 
-    python bench/workcells.py [--count 50] [--budget 20] [--families shelf,table,...] [--sets hebi-11,...]
+    python bench/workcells.py [--count 50] [--budget 20] [--families shelf,table,...] [--sets hebi-11,...] [--root DIR]
 
 For each catalogue and family: `modsyn tasks generate --workcell FAMILY --set CAT --seed 7 --count N --targets 10`
-into bench/results/workcells/CAT/FAMILY/tasks (skipped when present: the same seed writes the same files), then
-`modsyn bench --sets that --stop-at-first` (resumes where runs exist). Last, bench/results/workcells/table.md sums up
-every family's runs.csv: sets found, evaluations and seconds to first, and the time ratio genetic / dqn.
+into ROOT/CAT/FAMILY/tasks (ROOT: bench/results/workcells unless --root; skipped when present: the same seed writes
+the same files), then `modsyn bench --sets that --stop-at-first` (resumes where runs exist). Last, ROOT/table.md sums
+up every family's runs.csv: sets found, evaluations and seconds to first, and the time ratio genetic / dqn.
 """
 from __future__ import annotations
 
@@ -28,13 +28,13 @@ def run(cmd: list[str]) -> None:
     subprocess.run(cmd, check=True)
 
 
-def summary() -> str:
+def summary(root: Path = ROOT) -> str:
     head = ["set", "family", "method", "found", "evaluations to first, median", "mean", "time to first, median (s)",
             "mean (s)", "mean time / the first row's"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for ms in SETS:
         for family in FAMILIES:
-            path = ROOT / ms / family / "runs.csv"
+            path = root / ms / family / "runs.csv"
             if not path.exists():
                 continue
             rows = list(csv.DictReader(path.open()))
@@ -61,20 +61,21 @@ def main(argv=None) -> None:
     ap.add_argument("--families", default=",".join(FAMILIES))
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--root", type=Path, default=ROOT, help="where the tasks, runs and table go")
     ap.add_argument("--methods", default=",".join(METHODS), help="bench methods; the summary's time ratios are to the first")
     args = ap.parse_args(argv)
     modsyn = str(Path(sys.executable).with_name("modsyn"))
     for ms in args.sets.split(","):
         for family in args.families.split(","):
-            out = ROOT / ms / family
+            out = args.root / ms / family
             tasks = out / "tasks"
             if not tasks.exists():
                 run([modsyn, "tasks", "generate", "--workcell", family, "--set", ms, "--seed", str(SEED),
                      "--count", str(args.count), "--targets", "10", str(tasks)])
             run([modsyn, "bench", "--set", ms, "--sets", str(tasks), "--budget", str(args.budget), "--stop-at-first",
                  "--methods", args.methods, "--workers", str(args.workers), "--no-progress", "--out", str(out)])
-    (ROOT / "table.md").write_text(summary())
-    print((ROOT / "table.md").read_text())
+    (args.root / "table.md").write_text(summary(args.root))
+    print((args.root / "table.md").read_text())
 
 
 if __name__ == "__main__":
