@@ -368,6 +368,27 @@ def test_the_paper_catalogues_and_any_kit_have_shipped_networks():
     assert DQNHeuristic.available_for(registry().module_set("hebi-11"))
 
 
+def test_a_task_gets_its_catalogues_network_for_its_kind_of_scene(hebi11):
+    """Voxel-only tasks get the catalogue's protocol network, tasks with obstacle shapes its workcell network where
+    one ships (else the protocol one); `weights=` overrides; the network used is the one named (same Q-values)."""
+    from modsyn_plugins.dqn.heuristic import scene_of
+    voxels = random_task(np.random.default_rng(0), 3, 5)
+    shelf = Task(TASK.targets, Grid(), (Box([0.5, 0.0, 0.3], [0.3, 0.8, 0.02]),))
+    assert (scene_of(voxels), scene_of(shelf)) == ("protocol", "workcells")
+    h = DQNHeuristic()
+    assert h.weights_for(hebi11, voxels) == h.weights_for(hebi11) == weights_path("hebi-11")
+    assert h.weights_for(hebi11, shelf) == weights_path("hebi-11-workcells")
+    assert DQNHeuristic(weights="hebi-11").weights_for(hebi11, shelf) == weights_path("hebi-11")
+    root = Arrangement(hebi11)
+    for task, name in ((shelf, "hebi-11-workcells"), (voxels, "hebi-11"), (shelf, "hebi-11-workcells")):
+        np.testing.assert_array_equal(h.q_values(root, task), DQNHeuristic(weights=name).q_values(root, task))
+    h16 = registry().module_set("hebi-16-torque")
+    own = "hebi-16-torque-workcells" if "hebi-16-torque-workcells" in SHIPPED else "hebi-16-torque"
+    assert h.weights_for(h16, shelf) == weights_path(own)
+    kit = random_kit(np.random.default_rng(1), "never-seen")
+    assert h.weights_for(kit, shelf) == weights_path("universal")
+
+
 def test_shipped_universal_network_repeats_its_recorded_validation():
     """The shipped universal weights are the checkpoint their record says: graph search with them on the recorded
     validation kits and sets (regenerated from the recorded seed) solves at least the recorded number of sets. The

@@ -15,7 +15,11 @@ depths. `past_cost=False` gives the paper's form.
 
 Which network: the catalogue's own shipped weights where they exist (trained for exactly its modules), else the
 shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16
-(asked for by name only: `modsyn search` picks dqn by default only where a catalogue's own network ships).
+(asked for by name only: `modsyn search` picks dqn by default only where a catalogue's own network ships). A
+catalogue may ship two networks of its own, one per kind of scene (`scene_of`): `NAME` for the protocol's voxel
+scenes, the paper's, and `NAME-workcells` for tasks with obstacle shapes of their own (shelves, tables, bins, walls,
+CoBRA's boxes: docs/workcells.md), fine-tuned from the first on a mix of both. Each is the better one on its kind
+(BENCHMARKS.md, "Workcells"), so a task gets the network of its kind; `weights=` overrides the choice.
 Full-pose targets are seen by their position and tool axis (the z axis of their orientation): no network has been
 trained on orientations yet.
 """
@@ -39,16 +43,29 @@ def weights_path(name: str) -> Path:
     return WEIGHTS / f"{name}.pt"
 
 
-def own_weights(module_set) -> Path | None:
-    """The shipped network trained for exactly this catalogue (same modules in the same order, same n_max)."""
+SCENES = ("protocol", "workcells")
+
+
+def scene_of(task) -> str:
+    """`protocol` where a task's obstacles are grid voxels only (the paper's scenes), `workcells` where it has
+    obstacle shapes of its own (boxes, spheres, cylinders)."""
+    return "workcells" if task.boxes or task.spheres or task.cylinders else "protocol"
+
+
+def own_weights(module_set, scene: str = "protocol") -> Path | None:
+    """The shipped network trained for exactly this catalogue (same modules in the same order, same n_max) and
+    this kind of scene."""
     import json
-    path = weights_path(module_set.name)
+    path = weights_path(module_set.name if scene == "protocol" else f"{module_set.name}-{scene}")
     if not path.exists():
         return None
-    cfg = json.loads(path.with_suffix(".json").read_text())["config"]
-    if cfg.get("architecture", "one-hot") == "one-hot" and (cfg["modules"] != list(module_set.names)
-                                                            or cfg["n_max"] != module_set.n_max):
-        return None
+    record = json.loads(path.with_suffix(".json").read_text())
+    cfg = record["config"]
+    if cfg.get("architecture", "one-hot") == "one-hot":
+        if cfg["modules"] != list(module_set.names) or cfg["n_max"] != module_set.n_max:
+            return None
+    elif record.get("module_set", cfg.get("module_set")) not in (None, module_set.name):
+        return None  # a universal network fine-tuned for another catalogue
     return path
 
 
@@ -158,23 +175,27 @@ class DQNHeuristic(Configurable):
         h._in_memory = (net, config)
         return h
 
-    def weights_for(self, module_set) -> Path:
+    def weights_for(self, module_set, task=None) -> Path:
+        """The weights option's, else the catalogue's own for `task`'s kind of scene, else its own protocol network,
+        else `universal`."""
         if self.weights:
             path = _resolve(self.weights)
         else:
-            path = own_weights(module_set) or weights_path(UNIVERSAL)
+            scene = "protocol" if task is None else scene_of(task)
+            path = own_weights(module_set, scene) or own_weights(module_set) or weights_path(UNIVERSAL)
         if not path.exists():
             raise LookupError(f"no DQN weights for module set {module_set.name} ({path}); train them with "
                               f"`modsyn train --set {module_set.name} --out DIR` and pass "
                               f"--heuristic-option weights=DIR/best.pt")
         return path
 
-    def network(self, module_set) -> LoadedNetwork:
-        key = module_set.key
+    def network(self, module_set, task=None) -> LoadedNetwork:
+        scene = "protocol" if task is None or self.weights or self._in_memory is not None else scene_of(task)
+        key = (module_set.key, scene)
         if key not in self._nets and self._in_memory is not None:
             self._nets[key] = LoadedNetwork(*self._in_memory, module_set)
         if key not in self._nets:
-            path = self.weights_for(module_set)
+            path = self.weights_for(module_set, task)
             net, record = load_network(path)
             try:
                 self._nets[key] = LoadedNetwork(net, record["config"], module_set)
@@ -183,10 +204,10 @@ class DQNHeuristic(Configurable):
         return self._nets[key]
 
     def prepare(self, module_set, task) -> None:
-        self.network(module_set)
+        self.network(module_set, task)
 
     def q_values(self, arrangement, task) -> np.ndarray:
-        return self.network(arrangement.module_set).q_values(arrangement, task)
+        return self.network(arrangement.module_set, task).q_values(arrangement, task)
 
     def score(self, parent, children, task) -> np.ndarray:
         q = self.q_values(parent, task).sum(axis=0)  # one batched forward pass serves every child
