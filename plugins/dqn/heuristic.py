@@ -43,9 +43,6 @@ def weights_path(name: str) -> Path:
     return WEIGHTS / f"{name}.pt"
 
 
-SCENES = ("protocol", "workcells")
-
-
 def scene_of(task) -> str:
     """`protocol` where a task's obstacles are grid voxels only (the paper's scenes), `workcells` where it has
     obstacle shapes of its own (boxes, spheres, cylinders)."""
@@ -110,13 +107,11 @@ class LoadedNetwork:
         nt = len(local.targets)
         t = torch.from_numpy(local.target_array.astype(np.float32))
         with torch.no_grad():
-            if self.universal:
-                g = torch.from_numpy(np.array(encoding_of(local, kind=self.config.get("obstacles", "overlap"))))
+            kind = self.config.get("obstacles", "overlap" if self.universal else "centres")
+            if self.universal or kind == "overlap":  # the two channels of modsyn.occupancy
+                g = torch.from_numpy(np.array(encoding_of(local, kind=kind)))
                 g = self.net.conv(g[None].expand(nt, -1, -1, -1, -1))
-            elif self.config.get("obstacles", "centres") == "overlap":
-                g = torch.from_numpy(np.array(encoding_of(local)))
-                g = self.net.conv(g[None].expand(nt, -1, -1, -1, -1))
-            else:
+            else:  # the paper's one channel
                 g = torch.from_numpy(np.array(local.occupancy())).expand(nt, -1, -1, -1)
                 g = self.net.conv(g.unsqueeze(1))
         self._task = (task, version, t, g)
