@@ -208,7 +208,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             # the paper's network of one catalogue: fine-tuned on it alone, reading obstacles by exact overlap (a
             # `centres` network is widened first, so it starts from the scores it had)
             known = init_record["config"]
-            if fixed is None or known["modules"] != list(fixed.names):
+            if fixed is None or known["modules"] != list(fixed.names) or known["n_max"] != fixed.n_max:
                 raise ValueError(f"--init {cfg.init}: a one-hot network is fine-tuned only on the catalogue it was "
                                  f"trained for ({', '.join(known['modules'])}); name it with --set")
             if cfg.obstacles != "overlap":
