@@ -19,6 +19,7 @@ from modsyn.occupancy import encoding_of
 from modsyn.task import Box, Grid, random_task
 from modsyn.arrangement import random_arrangement
 from modsyn.evaluation import EvaluatorStack
+from modsyn.interfaces import OptionError
 from modsyn.module import Joint, Module
 from modsyn.moduleset import ModuleSet
 from modsyn.registry import registry
@@ -433,3 +434,32 @@ def test_shipped_network_repeats_its_recorded_validation(set_name):
                                                cfg["validation_evaluations"], None)
     assert found == best["found"]
     assert evaluations == pytest.approx(best["evaluations_to_first"], abs=1e-9)
+
+
+def test_targets_combine_by_sum_or_by_the_worst_and_a_network_keeps_its_own(hebi11, tmp_path):
+    """score = sum over targets of Q (eq. 11), or N times the worst target's Q (`combine=min`), minus N * cost paid;
+    a network whose file records `combine` is searched that way unless the option says otherwise."""
+    import shutil
+    task = random_task(np.random.default_rng(3), 4, 5)
+    parent = Arrangement.from_names(hebi11, ["base-up", "X5-9", "link-0.25"])
+    children = parent.children()
+    last = [c.indices[-1] for c in children]
+    q = DQNHeuristic(weights="hebi-11").q_values(parent, task)
+    paid = len(task.targets) * task.cost(parent)
+    for combine, expect in (("sum", q.sum(axis=0)), ("min", len(q) * q.min(axis=0))):
+        got = DQNHeuristic(weights="hebi-11", combine=combine).score(parent, children, task)
+        np.testing.assert_allclose(got, expect[last] - paid, rtol=1e-6)
+    assert not np.allclose(q.sum(axis=0)[last], len(q) * q.min(axis=0)[last])  # the two really differ here
+    # the same weights with `combine: min` recorded
+    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
+    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
+    record["config"]["combine"] = "min"
+    (tmp_path / "w.json").write_text(json.dumps(record))
+    recorded = DQNHeuristic(weights=str(tmp_path / "w.pt")).score(parent, children, task)
+    np.testing.assert_allclose(recorded, (len(q) * q.min(axis=0))[last] - paid, rtol=1e-6)
+    overridden = DQNHeuristic(weights=str(tmp_path / "w.pt"), combine="sum").score(parent, children, task)
+    np.testing.assert_allclose(overridden, q.sum(axis=0)[last] - paid, rtol=1e-6)
+    with pytest.raises(OptionError, match="combine"):
+        registry().heuristic("dqn", combine="mean")
+    with pytest.raises(ValueError, match="combine"):
+        dqn_train.train(hebi11, tmp_path / "run", episodes=1, progress=False, combine="mean")

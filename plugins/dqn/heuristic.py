@@ -37,6 +37,7 @@ from .network import _torch, load_network, masked
 
 WEIGHTS = Path(__file__).parent / "weights"
 UNIVERSAL = "universal"
+COMBINE = ("sum", "min")
 
 
 def weights_path(name: str) -> Path:
@@ -80,6 +81,7 @@ class LoadedNetwork:
     def __init__(self, net, config: dict, module_set):
         self.net, self.config, self.module_set = net, config, module_set
         self._task = None  # (task, parameter versions, targets, grid features) of the last task scored
+        self.combine = config.get("combine", "sum")
         self.universal = config.get("architecture", "one-hot") == "universal"
         if self.universal:
             if module_set.n_max > net.n_max:
@@ -143,11 +145,15 @@ class DQNHeuristic(Configurable):
                                      "`universal`)"),
         "past_cost": Option(True, bool, "add the cost already paid, so h estimates the final objective at every "
                                         "depth"),
+        "combine": Option(None, str, "how the targets' Q-values combine: sum (eq. 11) or min (N times the worst "
+                                     "target's); default: the one the network was validated with",
+                          lambda v: None if v in COMBINE else f"must be one of {', '.join(COMBINE)}"),
     }
 
-    def __init__(self, registry=None, *, weights, past_cost):
+    def __init__(self, registry=None, *, weights, past_cost, combine):
         self.weights = None if weights is None else str(weights)  # typed and checked by the option table
         self.past_cost = past_cost
+        self.combine = combine
         self._nets: dict = {}
         self._in_memory = None  # (network, config) of a network being trained
 
@@ -205,6 +211,8 @@ class DQNHeuristic(Configurable):
         return self.network(arrangement.module_set, task).q_values(arrangement, task)
 
     def score(self, parent, children, task) -> np.ndarray:
-        q = self.q_values(parent, task).sum(axis=0)  # one batched forward pass serves every child
+        loaded = self.network(parent.module_set, task)
+        q = loaded.q_values(parent, task)  # one batched forward pass serves every child
+        q = q.sum(axis=0) if (self.combine or loaded.combine) == "sum" else len(q) * q.min(axis=0)
         past = len(task.targets) * task.cost(parent) if self.past_cost else 0.0
         return np.array([q[c.indices[-1]] for c in children]) - past

@@ -81,6 +81,8 @@ class Config:
     validation_evaluations: int = 20  # budget of each validation search: evaluations ...
     validation_seconds: float = 10.0  # ... and time (a poor network may expand many nodes between evaluations)
     validation_workcells: int = 0     # workcell validation sets per family, beside the protocol's
+    combine: str = "sum"              # how validation's search combines the targets' Q-values (heuristic option
+                                      # `combine`); the network's file keeps it as its search default
     validate_every: int = 10_000      # episodes
     checkpoint_every: int = 2_000     # episodes
     ray: str | None = None            # evaluate rollouts as Ray tasks: `local` or a cluster address
@@ -179,7 +181,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     written to training.json. `validation_pairs` replaces the generated (catalogue, task) validation pairs."""
     from tqdm import tqdm
 
-    from .heuristic import DQNHeuristic, _resolve
+    from .heuristic import COMBINE, DQNHeuristic, _resolve
     from .network import (OBSTACLE_INPUTS, _torch, load_checkpoint, load_network, masked, network_from_config,
                           save_checkpoint, widen_to_overlap)
     torch = _torch()  # on one thread
@@ -197,6 +199,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     from modsyn.occupancy import ENCODINGS
     if cfg.obstacles not in ENCODINGS:
         raise ValueError(f"training option obstacles: {cfg.obstacles!r} is not one of {', '.join(ENCODINGS)}")
+    if cfg.combine not in COMBINE:
+        raise ValueError(f"training option combine: {cfg.combine!r} is not one of {', '.join(COMBINE)}")
     if fixed is not None and fixed.n_max > cfg.n_max:
         raise ValueError(f"set {fixed.name}: n_max {fixed.n_max} exceeds the network's {cfg.n_max}")
 
