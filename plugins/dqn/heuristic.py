@@ -13,6 +13,12 @@ node above a shallow one that will end in the same robot. Adding the cost alread
 final objective (6) for every node, equal to it at terminal actions as eq. (10) states, and so comparable across
 depths. `past_cost=False` gives the paper's form.
 
+`combine=min` puts N times the worst target's Q in place of the sum. A robot is feasible only if it reaches every
+target, and the sum rates an arm sure of six targets of ten and hopeless on four (sum 6) like one at 0.6 on each;
+only the second can be feasible, and only the worst target tells them apart. Where a network is unsure of some
+targets (hebi-16-torque in workcells, docs/workcells.md) the worst target is the better guide. Each network's file
+records the rule it was validated with (`combine` in its configuration; `sum` where none is named), its default.
+
 Which network: the catalogue's own shipped weights where they exist (trained for exactly its modules), else the
 shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16
 (asked for by name only: `modsyn search` picks dqn by default only where a catalogue's own network ships). A
