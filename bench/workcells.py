@@ -5,7 +5,7 @@
 For each catalogue and family: `modsyn tasks generate --workcell FAMILY --set CAT --seed 7 --count N --targets 10`
 into ROOT/CAT/FAMILY/tasks (ROOT: bench/results/workcells unless --root; skipped when present: the same seed writes
 the same files), then `modsyn bench --sets that --stop-at-first` (resumes where runs exist). Last, ROOT/table.md sums
-up every family's runs.csv: sets found, evaluations and seconds to first, and the time ratio genetic / dqn.
+up every family's runs.csv: sets found, evaluations and seconds to first, and each method's mean time to first over the baseline's (genetic).
 """
 from __future__ import annotations
 
@@ -28,9 +28,11 @@ def run(cmd: list[str]) -> None:
     subprocess.run(cmd, check=True)
 
 
-def summary(root: Path = ROOT) -> str:
+def summary(root: Path = ROOT, baseline: str = "genetic") -> str:
+    """One row per catalogue, family and method; the last column is the method's mean time to first over the
+    baseline's in the same run (the issue's bar: <= 0.25)."""
     head = ["set", "family", "method", "found", "evaluations to first, median", "mean", "time to first, median (s)",
-            "mean (s)", "mean time / the first row's"]
+            "mean (s)", f"mean time / {baseline}'s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for ms in SETS:
         for family in FAMILIES:
@@ -38,7 +40,7 @@ def summary(root: Path = ROOT) -> str:
             if not path.exists():
                 continue
             rows = list(csv.DictReader(path.open()))
-            methods = list(dict.fromkeys(r["method"] for r in rows))  # the bench's order: best-first+dqn first
+            methods = sorted(dict.fromkeys(r["method"] for r in rows), key=lambda m: m != baseline)
             means = {}
             for method in methods:
                 found = [r for r in rows if r["method"] == method and r["found"] == "true"]
@@ -49,7 +51,8 @@ def summary(root: Path = ROOT) -> str:
                 cells = [ms, family, method, f"{len(found)}/{len(runs)}"]
                 cells += [f"{statistics.median(ev):g}", f"{statistics.mean(ev):.2f}", f"{statistics.median(sec):.2f}",
                           f"{statistics.mean(sec):.2f}"] if found else ["-"] * 4
-                cells.append(f"{means[method] / means[methods[0]]:.1f}" if method != methods[0] else "")
+                cells.append("" if method == baseline or baseline not in means else
+                             f"{means[method] / means[baseline]:.2f}")
                 lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -62,7 +65,8 @@ def main(argv=None) -> None:
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--root", type=Path, default=ROOT, help="where the tasks, runs and table go")
-    ap.add_argument("--methods", default=",".join(METHODS), help="bench methods; the summary's time ratios are to the first")
+    ap.add_argument("--methods", default=",".join(METHODS), help="bench methods")
+    ap.add_argument("--baseline", default="genetic", help="the method the summary's time ratios are to")
     args = ap.parse_args(argv)
     modsyn = str(Path(sys.executable).with_name("modsyn"))
     for ms in args.sets.split(","):
@@ -74,7 +78,7 @@ def main(argv=None) -> None:
                      "--count", str(args.count), "--targets", "10", str(tasks)])
             run([modsyn, "bench", "--set", ms, "--sets", str(tasks), "--budget", str(args.budget), "--stop-at-first",
                  "--methods", args.methods, "--workers", str(args.workers), "--no-progress", "--out", str(out)])
-    (args.root / "table.md").write_text(summary(args.root))
+    (args.root / "table.md").write_text(summary(args.root, args.baseline))
     print((args.root / "table.md").read_text())
 
 
