@@ -278,6 +278,7 @@ def test_resume_after_kill_reaches_the_same_episode_count_and_logs_each_batch_on
     assert episodes == list(range(32, 641, 32))  # every batch once, in order
     net, record = load_network(out / "best.pt")
     assert record["config"]["architecture"] == "universal"
+    assert record["config"]["curriculum_episodes"] == 20_000  # from scratch: the paper's curriculum
 
 
 def test_resume_refuses_a_crafted_checkpoint(tmp_path):
@@ -339,10 +340,14 @@ def test_the_widened_paper_network_scores_protocol_tasks_as_before_and_sees_a_th
 def test_fine_tuning_the_paper_network_keeps_its_form_and_its_catalogue(tmp_path, hebi11):
     out = tmp_path / "run"
     dqn_train.train(hebi11, out, episodes=128, progress=False, init="hebi-11", episodes_per_batch=32,
-                    workcell_share=0.5, workcell_pool=4, curriculum_episodes=0, validation_pairs=[(hebi11, TASK)],
-                    validation_evaluations=2)
+                    workcell_share=0.5, workcell_pool=4, validation_pairs=[(hebi11, TASK)], validation_evaluations=2)
     net, record = load_network(out / "last.pt")
     assert (net.architecture, record["config"]["obstacles"]) == ("one-hot", "overlap")
+    # a trained network starts at full cost scale: no curriculum unless asked for
+    assert record["config"]["curriculum_episodes"] == 0
+    rows = (out / "log.csv").read_text().splitlines()
+    scale = rows[0].split(",").index("scale")
+    assert [r.split(",")[scale] for r in rows[1:]] == ["1.000"] * 4
     assert record["config"]["modules"] == list(hebi11.names)
     start = widen_to_overlap(load_network(weights_path("hebi-11"))[0]).state_dict()
     assert any(not torch.equal(v, start[k]) for k, v in net.state_dict().items())  # it was trained

@@ -58,7 +58,8 @@ class Config:
     temperature_episodes: int = 60_000
     random_robots_start: float = 0.5  # share of episodes that build a random arrangement of 1..7 joints instead:
     random_robots_end: float = 0.1    # exploration alone rarely builds long arms, and far targets need them
-    curriculum_episodes: int = 20_000
+    curriculum_episodes: int | None = None  # None: 20,000 from scratch, 0 with `init`: a trained network starts
+                                            # at full scale (a curriculum from 0 un-trains it: docs, "Warm start")
     max_obstacles: int = 10
     boxes_share: float = 0.4         # share of scenes made of random boxes (thin boards included), not voxels
     workcell_share: float = 0.0      # share of scenes from the workcell families (at full curriculum scale)
@@ -211,6 +212,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     from modsyn.occupancy import ENCODINGS
     if cfg.obstacles not in ENCODINGS:
         raise ValueError(f"training option obstacles: {cfg.obstacles!r} is not one of {', '.join(ENCODINGS)}")
+    if cfg.curriculum_episodes is None:
+        cfg.curriculum_episodes = 0 if cfg.init else 20_000
     if cfg.combine not in COMBINE:
         raise ValueError(f"training option combine: {cfg.combine!r} is not one of {', '.join(COMBINE)}")
     if fixed is not None and fixed.n_max > cfg.n_max:
@@ -327,7 +330,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         if cfg.minutes is not None and time.perf_counter() - t_start >= cfg.minutes * 60:
             break
         ep = stats["episodes"]
-        scale = min(1.0, ep / max(cfg.curriculum_episodes, 1))
+        scale = min(1.0, ep / cfg.curriculum_episodes) if cfg.curriculum_episodes else 1.0
         n_obstacles = int(round(scale * cfg.max_obstacles))
         frac = min(1.0, ep / max(cfg.temperature_episodes, 1))
         temperature = cfg.temperature_start * (cfg.temperature_end / cfg.temperature_start) ** frac
