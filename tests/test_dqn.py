@@ -28,8 +28,8 @@ from modsyn_plugins.dqn import env
 from modsyn_plugins.dqn import train as dqn_train
 from modsyn_plugins.dqn.features import FEATURES, KitArrays, masks, module_features
 from modsyn_plugins.dqn.heuristic import WEIGHTS, DQNHeuristic, weights_path
-from modsyn_plugins.dqn.network import (build_network, build_universal, chain_summary, load_checkpoint, load_network,
-                                        save_checkpoint, widen_to_overlap, with_kinematics)
+from modsyn_plugins.dqn.network import (build_network, build_universal, load_checkpoint, load_network,
+                                        save_checkpoint, widen_to_overlap)
 
 UNIVERSAL_CONFIG = {**dqn_train.network_config(dqn_train.Config())}
 
@@ -479,46 +479,3 @@ def test_the_next_state_value_is_double_dqns_or_the_lesser_of_both_networks():
     mask = torch.tensor([[False, True, True], [True, True, True]])
     assert dqn_train.next_value(online, target, mask, False).tolist() == [4.0, 1.5]
     assert dqn_train.next_value(online, target, mask, True).tolist() == [3.0, 1.5]
-
-
-@pytest.mark.parametrize("set_name", ["hebi-11", "hebi-16-torque", "kit"])
-def test_the_chain_summary_is_the_chains_own_geometry(set_name):
-    """Against modsyn.chain.Chain (the FK that feeds pinocchio): the shoulder is the first joint's frame, the end and
-    its tool axis the chain's at zero angles, and L the sum of the modules' offsets past the shoulder; no tip of the
-    arm at any angles lies farther than L from the shoulder."""
-    from modsyn.chain import Chain
-    ms = random_kit(np.random.default_rng(4), "kit") if set_name == "kit" else registry().module_set(set_name)
-    rng = np.random.default_rng(6)
-    feats = np.array([module_features(m) for m in ms.modules])
-    for _ in range(30):
-        a = random_prefix(ms, rng)
-        seq = np.zeros((16, feats.shape[1]), dtype=np.float32)
-        seq[:len(a)] = feats[list(a.indices)]
-        target = np.array([[0.4, -0.2, 0.3, 0, 0, 1]], dtype=np.float32)
-        got = chain_summary(torch.from_numpy(seq)[None], torch.from_numpy(target))[0].numpy().astype(float)
-        chain = Chain.of(a)
-        tip = chain.fk(np.zeros(chain.n_joints)) if chain.n_joints else chain.fixed[0]
-        shoulder = chain.fixed[0][:3, 3] if chain.n_joints else tip[:3, 3]
-        mods = list(a.modules)
-        first = next((i for i, m in enumerate(mods) if m.joint is not None), len(mods))
-        beyond = sum(np.linalg.norm(m.transform.matrix[:3, 3]) for m in mods[first + 1:])
-        assert beyond >= sum(np.linalg.norm(F[:3, 3]) for F in chain.fixed[1:]) - 1e-9
-        gap = np.linalg.norm(target[0, :3] - shoulder)
-        expect = np.concatenate([shoulder, tip[:3, 3], tip[:3, 2], [gap, beyond, beyond - gap,
-                                                                     target[0, 2] - shoulder[2]]])
-        np.testing.assert_allclose(got, expect, atol=1e-5)
-        for q in rng.uniform(-np.pi, np.pi, (5, chain.n_joints)) if chain.n_joints else ():
-            assert np.linalg.norm(chain.fk(q)[:3, 3] - shoulder) <= got[10] + 1e-6
-
-
-def test_a_universal_network_given_the_chain_summary_scores_as_before(hebi11):
-    torch.manual_seed(2)
-    old = build_universal().eval()
-    wide = with_kinematics(old).eval()
-    h_old = DQNHeuristic.with_network(old, UNIVERSAL_CONFIG)
-    h_wide = DQNHeuristic.with_network(wide, {**UNIVERSAL_CONFIG, "kinematics": True})
-    rng = np.random.default_rng(1)
-    for _ in range(10):
-        a = random_prefix(hebi11, rng)
-        np.testing.assert_allclose(h_wide.q_values(a, TASK), h_old.q_values(a, TASK), rtol=1e-5, atol=1e-5)
-    assert wide.trunk[0].in_features == old.trunk[0].in_features + 13
