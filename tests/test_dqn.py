@@ -468,14 +468,3 @@ def test_targets_combine_by_sum_or_by_the_worst_and_a_network_keeps_its_own(hebi
         registry().heuristic("dqn", combine="mean")
     with pytest.raises(ValueError, match="combine"):
         dqn_train.train(hebi11, tmp_path / "run", episodes=1, progress=False, combine="mean")
-
-
-def test_the_next_state_value_is_double_dqns_or_the_lesser_of_both_networks():
-    """Worked by hand: the online network picks the best valid action (2: action 0 is masked, though its Q is
-    highest), the target network values it; clipped, the lesser of the two networks' values of that action."""
-    import torch
-    online = torch.tensor([[9.0, 1.0, 3.0], [0.5, 2.0, 1.0]])
-    target = torch.tensor([[0.0, 5.0, 4.0], [7.0, 1.5, 0.0]])
-    mask = torch.tensor([[False, True, True], [True, True, True]])
-    assert dqn_train.next_value(online, target, mask, False).tolist() == [4.0, 1.5]
-    assert dqn_train.next_value(online, target, mask, True).tolist() == [3.0, 1.5]

@@ -68,8 +68,6 @@ class Config:
     obstacles: str = "overlap"       # the obstacle encoding the network sees (modsyn.occupancy.ENCODINGS)
     her: bool = True
     lower_bound: bool = False        # targets at least the return the stored episode got (see step 4)
-    clipped_double_q: bool = False   # bootstrap from the lesser of the online and target networks' values:
-                                     # over 16 undiscounted steps a kit never seen inflates partial arrangements
     fk_targets: int = 2              # FK-augmented targets per finished robot
     w_joints: float = 0.025
     w_mass: float = 0.1
@@ -89,16 +87,6 @@ class Config:
     validate_every: int = 10_000      # episodes
     checkpoint_every: int = 2_000     # episodes
     ray: str | None = None            # evaluate rollouts as Ray tasks: `local` or a cluster address
-
-
-def next_value(q_online, q_target, mask, clipped: bool):
-    """Double DQN's value of the next state: the target network's Q of the online network's best valid action; with
-    `clipped`, the lesser of the two networks' Q of it (clipped double Q, Fujimoto et al. 2018)."""
-    import torch
-    from .network import masked
-    choice = masked(q_online, mask).argmax(1, keepdim=True)
-    value = q_target.gather(1, choice).squeeze(1)
-    return torch.minimum(value, q_online.gather(1, choice).squeeze(1)) if clipped else value
 
 
 def checked_overrides(overrides: dict) -> dict:
@@ -391,7 +379,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 with torch.no_grad():
                     nxt = env.make_batch(torch, kits, seq, t + 1, targets, grids, cfg.n_max)
                     mask = torch.from_numpy(np.ascontiguousarray(masks(kits, seq, t + 1)[:, :env.used_width(kits)]))
-                    bootstrap = next_value(nxt.q(net), nxt.q(target_net), mask, cfg.clipped_double_q)
+                    choice = masked(nxt.q(net), mask).argmax(1, keepdim=True)
+                    bootstrap = nxt.q(target_net).gather(1, choice).squeeze(1)
                     bootstrap = torch.where(torch.from_numpy(last_step) | ~mask.any(1), 0.0, bootstrap)
                     y = torch.from_numpy(reward.astype(np.float32)) + bootstrap
                     if cfg.lower_bound:
