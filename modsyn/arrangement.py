@@ -66,7 +66,19 @@ class Arrangement:
         return cls.from_names(module_set, parts)
 
     def append(self, index: int) -> "Arrangement":
-        return Arrangement(self.module_set, self.indices + (int(index),))
+        """This arrangement and one module more. Only the new connection needs checking (the rest is this valid
+        arrangement's), and the child's mass and joint count are this one's plus the module's: the same left-to-right
+        sums `mass` and `n_joints` take, so the same floats, for the search's many children at a fraction of the cost."""
+        i, ms, idx = int(index), self.module_set, self.indices
+        if not (len(idx) < ms.n_max and 0 <= i < len(ms) and
+                (ms.follows[idx[-1], i] and not ms.is_end_effector[idx[-1]] if idx else ms.is_base[i])):
+            return Arrangement(ms, idx + (i,))  # refused, with the full check's message
+        child = object.__new__(Arrangement)
+        object.__setattr__(child, "module_set", ms)
+        object.__setattr__(child, "indices", idx + (i,))
+        child.__dict__["mass"] = float(self.mass + ms.masses[i]) if idx else float(ms.masses[i])
+        child.__dict__["n_joints"] = self.n_joints + int(ms.is_actuator[i])
+        return child
 
     def children(self) -> list["Arrangement"]:
         return [self.append(i) for i in np.flatnonzero(self.valid_next())]
@@ -100,11 +112,11 @@ class Arrangement:
     def complete(self) -> bool:
         return bool(self.indices) and bool(self.module_set.is_end_effector[self.indices[-1]])
 
-    @property
+    @cached_property
     def n_joints(self) -> int:
         return int(self.module_set.is_actuator[list(self.indices)].sum()) if self.indices else 0
 
-    @property
+    @cached_property
     def mass(self) -> float:
         return float(sum(self.module_set.masses[i] for i in self.indices))
 

@@ -241,6 +241,28 @@ def test_total_mass_is_sum_of_reference_masses(hebi11, hebi16, rng):
             assert a.cost(0.025, 0.1) == pytest.approx(0.025 * n_j + 0.1 * expected, abs=1e-12)
 
 
+def test_a_grown_arrangement_is_the_built_one(hebi11, hebi16, rng):
+    """Children made by `append` (the searches' way) equal the same sequence built whole: equal, the same floats for
+    mass and cost, the same joint count; an append the rules forbid is refused with the full check's message."""
+    for ms in (hebi11, hebi16):
+        for _ in range(30):
+            whole = random_arrangement(ms, rng)
+            grown = Arrangement(ms)
+            for i in whole.indices:
+                grown = grown.append(i)
+                built = Arrangement(ms, grown.indices)
+                assert grown == built and hash(grown) == hash(built)
+                assert type(grown.mass) is float and grown.mass == built.mass  # bit for bit
+                assert (grown.n_joints, grown.cost(0.025, 0.1)) == (built.n_joints, built.cost(0.025, 0.1))
+    a = Arrangement.parse(hebi11, "base-up > X5-9 > tool")
+    with pytest.raises(ValueError, match="cannot follow tool"):
+        a.append(hebi11.index("link-0.25"))
+    with pytest.raises(ValueError, match="starts with a base"):
+        Arrangement(hebi11).append(hebi11.index("X5-9"))
+    with pytest.raises(ValueError, match="cannot follow"):
+        Arrangement.parse(hebi11, "base-up").append(hebi11.index("base-up"))
+
+
 def test_task_default_weights_give_eq5_cost(hebi11):
     from modsyn import Target, Task
     task = Task((Target([0.3, 0, 0.3], [0, 0, 1]),))
