@@ -29,20 +29,10 @@ class Arrangement:
         ms = self.module_set
         if len(idx) > ms.n_max:
             raise ValueError(f"arrangement has {len(idx)} modules, more than n_max = {ms.n_max}")
-        for k, i in enumerate(idx):
-            if not 0 <= i < len(ms):
-                raise ValueError(f"module index {i} at position {k} is outside set {ms.name} (0..{len(ms) - 1})")
-        if idx and not ms.is_base[idx[0]]:
-            raise ValueError(f"an arrangement starts with a base, not {ms.names[idx[0]]}")
-        for k in range(1, len(idx)):
-            a, b = idx[k - 1], idx[k]
-            if not ms.follows[a, b]:
-                allowed = ", ".join(ms.successors(a)) or "nothing"
-                raise ValueError(f"{ms.names[b]} cannot follow {ms.names[a]} (position {k}); "
-                                 f"{ms.names[a]} accepts: {allowed}")
-        for k, i in enumerate(idx[:-1]):
-            if ms.is_end_effector[i]:
-                raise ValueError(f"nothing can follow the end-effector {ms.names[i]} (position {k})")
+        for k in range(len(idx)):
+            problem = _refused(ms, idx, k)
+            if problem:
+                raise ValueError(problem)
 
     # -- construction ----------------------------------------------------------------------------------------------
     @classmethod
@@ -69,14 +59,14 @@ class Arrangement:
         """This arrangement and one module more. Only the new connection needs checking (the rest is this valid
         arrangement's), and the child's mass and joint count are this one's plus the module's: the same left-to-right
         sums `mass` and `n_joints` take, so the same floats, for the search's many children at a fraction of the cost."""
-        i, ms, idx = int(index), self.module_set, self.indices
-        if not (len(idx) < ms.n_max and 0 <= i < len(ms) and
-                (ms.follows[idx[-1], i] and not ms.is_end_effector[idx[-1]] if idx else ms.is_base[i])):
-            return Arrangement(ms, idx + (i,))  # refused, with the full check's message
+        i, ms = int(index), self.module_set
+        idx = self.indices + (i,)
+        if len(idx) > ms.n_max or _refused(ms, idx, len(idx) - 1):
+            return Arrangement(ms, idx)  # refused, with the full check's message
         child = object.__new__(Arrangement)
         object.__setattr__(child, "module_set", ms)
-        object.__setattr__(child, "indices", idx + (i,))
-        child.__dict__["mass"] = float(self.mass + ms.masses[i]) if idx else float(ms.masses[i])
+        object.__setattr__(child, "indices", idx)
+        child.__dict__["mass"] = float(self.mass + ms.masses[i]) if self.indices else float(ms.masses[i])
         child.__dict__["n_joints"] = self.n_joints + int(ms.is_actuator[i])
         return child
 
@@ -141,6 +131,23 @@ class Arrangement:
         x[np.arange(len(self)), list(self.indices)] = 1.0
         x.setflags(write=False)
         return x
+
+
+def _refused(ms: ModuleSet, idx: tuple[int, ...], k: int) -> str | None:
+    """What is wrong with module k of `idx`, its modules before k being right (None: nothing): the rule of which
+    module may stand where, for building a sequence whole and for growing one."""
+    i = idx[k]
+    if not 0 <= i < len(ms):
+        return f"module index {i} at position {k} is outside set {ms.name} (0..{len(ms) - 1})"
+    if k == 0:
+        return None if ms.is_base[i] else f"an arrangement starts with a base, not {ms.names[i]}"
+    a = idx[k - 1]
+    if not ms.follows[a, i]:
+        allowed = ", ".join(ms.successors(a)) or "nothing"
+        return f"{ms.names[i]} cannot follow {ms.names[a]} (position {k}); {ms.names[a]} accepts: {allowed}"
+    if ms.is_end_effector[a]:
+        return f"nothing can follow the end-effector {ms.names[a]} (position {k - 1})"
+    return None
 
 
 def random_arrangement(module_set: ModuleSet, rng: np.random.Generator, n_joints: int | None = None) -> Arrangement:

@@ -466,5 +466,9 @@ def test_targets_combine_by_sum_or_by_the_worst_and_a_network_keeps_its_own(hebi
     np.testing.assert_allclose(overridden, q.sum(axis=0)[last] - paid, rtol=1e-6)
     with pytest.raises(OptionError, match="combine"):
         registry().heuristic("dqn", combine="mean")
+    record["config"]["combine"] = "mean"  # a checkpoint's record is data: refused, naming the file and the field
+    (tmp_path / "w.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"w\.pt: combine 'mean'"):
+        DQNHeuristic(weights=str(tmp_path / "w.pt")).score(parent, children, task)
     with pytest.raises(ValueError, match="combine"):
         dqn_train.train(hebi11, tmp_path / "run", episodes=1, progress=False, combine="mean")

@@ -88,6 +88,8 @@ class LoadedNetwork:
         self.net, self.config, self.module_set = net, config, module_set
         self._task = None  # (task, parameter versions, targets, grid features) of the last task scored
         self.combine = config.get("combine", "sum")
+        if self.combine not in COMBINE:  # a checkpoint file's field, so refused by name rather than read as `min`
+            raise ValueError(f"combine {self.combine!r} is not one of {', '.join(COMBINE)}")
         self.universal = config.get("architecture", "one-hot") == "universal"
         if self.universal:
             if module_set.n_max > net.n_max:
