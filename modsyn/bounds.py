@@ -34,6 +34,8 @@ GRAVITY = 9.81  # pinocchio's default, which the torque evaluator uses
 CHECKS = ("length", "base", "torque")
 # geometric slack in favour of keeping a robot, so that rounding never decides a check against a feasible one
 SLACK = 1e-9
+_EYE4 = np.eye(4)
+_EYE4.setflags(write=False)  # the open segment's pose after a joint, shared: poses are only ever multiplied, never changed
 
 
 class Completions:
@@ -190,6 +192,10 @@ class Pruner:
         # (closed segments' length, open segment's pose, no joint yet) of children not yet expanded: expanding one
         # then needs no chain of its own; dropped when it is expanded
         self._segments: dict[tuple, tuple] = {}
+        self._axes: dict[tuple, tuple] = {}  # `_first_axis` by prefix
+        # per module, |output - centre of mass| and |centre of mass| (`torque_bound`'s R_k and D_k terms)
+        self._com_offsets = [(float(np.linalg.norm(M[:3, 3] - np.asarray(m.com, dtype=float))),
+                              float(np.linalg.norm(np.asarray(m.com, dtype=float)))) for M, m in zip(self.mats, ms.modules)]
 
     def completions(self, arrangement: Arrangement) -> int:
         """How many complete arrangements start with `arrangement` (itself included when complete)."""
@@ -228,6 +234,15 @@ class Pruner:
         return any(ps.body == 0 and self._shape_collides(coal_shape(ps.shape), ps.pose)
                    for ps in Chain.of(arrangement).shapes)
 
+    def _first_axis(self, prefix: tuple) -> tuple[np.ndarray, np.ndarray, float]:
+        """(origin o, w = z x a, |w|) of joint 1 for the arrangement prefix ending at its actuator: every complete
+        robot a search checks shares one of a few such prefixes, so each is computed once."""
+        if prefix not in self._axes:
+            F0 = self.base @ Chain.of(Arrangement(self.ms, prefix)).fixed[0]
+            w = np.cross([0.0, 0.0, 1.0], F0[:3, 2])
+            self._axes[prefix] = (F0[:3, 3], w, float(np.linalg.norm(w)))
+        return self._axes[prefix]
+
     def torque_bound(self, arrangement: Arrangement) -> np.ndarray:
         """For each target, a lower bound (Nm) on |tau_1|, the static torque of the first joint, over every
         configuration whose tip is within eps_p of the target (zeros when there is no joint or its axis is vertical).
@@ -251,10 +266,7 @@ class Pruner:
         first = next((k for k, i in enumerate(idx) if ms.is_actuator[i]), None)
         if first is None:
             return out
-        F0 = self.base @ Chain.of(Arrangement(ms, idx[:first + 1])).fixed[0]
-        axis, origin = F0[:3, 2], F0[:3, 3]
-        w = np.cross([0.0, 0.0, 1.0], axis)
-        wn = float(np.linalg.norm(w))
+        origin, w, wn = self._first_axis(idx[:first + 1])
         if wn < 1e-12:
             return out
         distal = idx[first + 1:]
@@ -266,10 +278,10 @@ class Pruner:
             m = ms.modules[i]
             if m.mass <= 0:
                 continue
-            com = np.asarray(m.com, dtype=float)
+            com_to_output, com_norm = self._com_offsets[i]
             masses.append(m.mass)
-            R.append(float(np.linalg.norm(self.mats[i][:3, 3] - com)) + after[k])
-            D.append(before[k] + float(np.linalg.norm(com)))
+            R.append(com_to_output + after[k])
+            D.append(before[k] + com_norm)
         if self.task.payload > 0:
             masses.append(self.task.payload)
             R.append(0.0)
@@ -315,7 +327,7 @@ class Pruner:
             closed = float(sum(np.linalg.norm(F[:3, 3]) for F in chain.fixed[:-1]))
             T_open, on_body0 = chain.fixed[-1], chain.n_joints == 0
         else:
-            closed, T_open, on_body0 = 0.0, np.eye(4), True
+            closed, T_open, on_body0 = 0.0, _EYE4, True
         length = len(idx)
         for j in self.dp.successors(idx[-1] if idx else None, length):
             j = int(j)
@@ -323,7 +335,8 @@ class Pruner:
             cost = task.cost(child)
             T_child = T_open @ self.mats[j]
             # the same sum, in the same order, as Chain.of(child).reach
-            end = float(np.linalg.norm(T_child[:3, 3]))
+            t = T_child[:3, 3]
+            end = math.sqrt(t.dot(t))  # np.linalg.norm(t) exactly (its sum of squares, correctly rounded root), faster
             reach = closed + end
             extra = self.least_extra_cost(j, length + 1, self.far - task.eps_p - reach)
             if not math.isfinite(extra):
@@ -339,7 +352,7 @@ class Pruner:
                 continue
             if not ms.is_end_effector[j]:
                 # the child's segments, for when it is expanded in turn (Chain.of's sums, in its order)
-                self._segments[child.indices] = ((reach, np.eye(4), False) if ms.is_actuator[j] else
+                self._segments[child.indices] = ((reach, _EYE4, False) if ms.is_actuator[j] else
                                                  (closed, T_child, on_body0))
             yield child, cost, cost + extra, None
 

@@ -34,8 +34,16 @@ class VoxelGrid:
     shape: tuple[int, int, int] = (5, 5, 5)
 
     def lower_corners(self) -> np.ndarray:
-        idx = np.stack(np.meshgrid(*[np.arange(n) for n in self.shape], indexing="ij"), -1)
-        return np.asarray(self.origin) + idx * self.voxel_size
+        """(*shape, 3) lower corners of the voxels (read-only: computed once per grid)."""
+        return _lower_corners(self)
+
+
+@functools.lru_cache(maxsize=4)
+def _lower_corners(grid: VoxelGrid) -> np.ndarray:
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in grid.shape], indexing="ij"), -1)
+    corners = np.asarray(grid.origin) + idx * grid.voxel_size
+    corners.setflags(write=False)
+    return corners
 
 
 NETWORK_GRID = VoxelGrid()
@@ -85,7 +93,9 @@ def shape_fraction(grid: VoxelGrid, obstacle) -> tuple[np.ndarray, np.ndarray]:
         pts = _subsample_points(grid)[tuple(near.T)]
         inside = np.asarray(obstacle.contains(pts.reshape(-1, 3))).reshape(pts.shape[:2])
         fraction[tuple(near.T)] = inside.mean(axis=-1)
-        touched[tuple(near.T)] = _touches(grid, obstacle, near) | inside.any(axis=-1)
+        hit = inside.any(axis=-1)  # a sample point inside proves the touch: coal decides only the others
+        hit[~hit] = _touches(grid, obstacle, near[~hit])
+        touched[tuple(near.T)] = hit
     return fraction, touched
 
 

@@ -86,7 +86,9 @@ class LoadedNetwork:
 
     def __init__(self, net, config: dict, module_set):
         self.net, self.config, self.module_set = net, config, module_set
-        self._task = None  # (task, parameter versions, targets, grid features) of the last task scored
+        self._task = None  # (task, parameter versions, targets, grid features, frozen head) of the last task scored
+        params = list(net.parameters())
+        self._first, self._last = params[0], params[-1]
         self.combine = config.get("combine", "sum")
         if self.combine not in COMBINE:  # a checkpoint file's field, so refused by name rather than read as `min`
             raise ValueError(f"combine {self.combine!r} is not one of {', '.join(COMBINE)}")
@@ -106,10 +108,12 @@ class LoadedNetwork:
                              f"set {module_set.name} {list(module_set.names)}")
 
     def _task_inputs(self, task):
-        """The targets and the grid's convolution features of a task: the same for every node of one search, and
-        the convolution is most of a forward pass, so they are computed once per task (the last one is kept)."""
-        # a network in training changes in place between validations: its parameters' versions are part of the key
-        version = tuple(p._version for p in self.net.conv.parameters())
+        """The targets, the grid's convolution features and (one-hot networks) the head's weights frozen for them
+        (`frozen`) of a task: the same for every node of one search, and most of a forward pass, so they are
+        computed once per task (the last one is kept)."""
+        # a network in training changes in place between validations (every parameter at each optimizer step): the
+        # versions of its first and last parameters are part of the key
+        version = (self._first._version, self._last._version)
         if self._task is not None and self._task[0] is task and self._task[1] == version:
             return self._task[2:]
         torch = _torch()
@@ -124,15 +128,16 @@ class LoadedNetwork:
             else:  # the paper's one channel
                 g = torch.from_numpy(np.array(local.occupancy())).expand(nt, -1, -1, -1)
                 g = self.net.conv(g.unsqueeze(1))
-        self._task = (task, version, t, g)
-        return t, g
+            frozen = None if self.universal else self.net.frozen(t, g)
+        self._task = (task, version, t, g, frozen)
+        return t, g, frozen
 
-    def q_values(self, arrangement, task) -> np.ndarray:
-        """Masked Q-values (N_T x N_m) of appending each module to `arrangement`, one row per target."""
+    def q_values(self, arrangement, task, mask: bool = True) -> np.ndarray:
+        """Q-values (N_T x N_m) of appending each module to `arrangement`, one row per target; invalid modules at
+        -inf unless `mask` is false (a caller that reads valid modules only need not pay for the mask)."""
         torch = _torch()
-        t, g = self._task_inputs(task)
+        t, g, frozen = self._task_inputs(task)
         nt = len(t)
-        mask = torch.from_numpy(arrangement.valid_next()).expand(nt, -1)
         with torch.no_grad():
             if self.universal:
                 seq = np.zeros((self.net.n_max, self.module_features.shape[1]), dtype=np.float32)
@@ -140,9 +145,10 @@ class LoadedNetwork:
                 q = self.net.scores(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
                                     self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g)
             else:
-                a = torch.from_numpy(np.array(arrangement.one_hot)).expand(nt, -1, -1)
-                q = self.net.scores(a, t, g)
-            return masked(q, mask).numpy()
+                q = self.net.scores_of(arrangement.indices, frozen)
+            if mask:
+                q = masked(q, torch.from_numpy(arrangement.valid_next()).expand(nt, -1))
+            return q.numpy()
 
 
 class DQNHeuristic(Configurable):
@@ -220,7 +226,7 @@ class DQNHeuristic(Configurable):
 
     def score(self, parent, children, task) -> np.ndarray:
         loaded = self.network(parent.module_set, task)
-        q = loaded.q_values(parent, task)  # one batched forward pass serves every child
+        q = loaded.q_values(parent, task, mask=False)  # one batched forward pass serves every child
         q = q.sum(axis=0) if (self.combine or loaded.combine) == "sum" else len(q) * q.min(axis=0)
         past = len(task.targets) * task.cost(parent) if self.past_cost else 0.0
         return np.array([q[c.indices[-1]] for c in children]) - past

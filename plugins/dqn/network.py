@@ -70,6 +70,28 @@ def build_network(n_max: int, n_modules: int, grid_shape=(5, 5, 5), hidden=256, 
             """`forward` from the grid's convolution features (`conv`), which one task shares across every call."""
             return self.head(torch.cat([arrangement.flatten(1), target, grid_features], dim=1))
 
+        # Search scores one arrangement against every target of one task at each step. The head's first layer is
+        # linear in [one-hot, target, grid], so its target-and-grid part is computed once per task (`frozen`), and
+        # the one-hot part is the sum of the weight rows of the columns the arrangement sets, shared by every
+        # target; the other layers' weights are kept transposed for torch.addmm, which skips a module call and a
+        # transposed read per layer. Equal to `scores` up to float summation order.
+        def frozen(self, target, grid_features):
+            """What `scores_of` needs for one task, from the weights as they are now: (the first layer on the task's
+            targets and grid features with its bias, N_T x hidden; the first layer's one-hot weights as rows;
+            (bias, transposed weight) of each later layer)."""
+            first, k = self.head[0], self.n_max * self.n_modules
+            part = torch.addmm(first.bias, torch.cat([target, grid_features], dim=1), first.weight[:, k:].T)
+            rows = first.weight[:, :k].T.contiguous()
+            return part, rows, tuple((layer.bias, layer.weight.T.contiguous()) for layer in self.head[2::2])
+
+        def scores_of(self, indices, frozen):
+            """`scores` of the arrangement whose modules are `indices`, against the task `frozen` was made for."""
+            part, rows, layers = frozen
+            x = part + rows[[i * self.n_modules + m for i, m in enumerate(indices)]].sum(0)
+            for bias, weight_t in layers:
+                x = torch.addmm(bias, torch.relu(x), weight_t)
+            return x
+
     return OneHotQNetwork()
 
 
