@@ -90,12 +90,13 @@ def shape_fraction(grid: VoxelGrid, obstacle) -> tuple[np.ndarray, np.ndarray]:
     fraction = np.zeros(grid.shape)
     touched = np.zeros(grid.shape, dtype=bool)
     if len(near):
+        # the exact touch test first: a voxel the shape does not meet holds none of its sample points, so only
+        # the voxels it meets are sampled (a turned board's bounding box spans many voxels that it misses)
+        near = near[_touches(grid, obstacle, near)]
         pts = _subsample_points(grid)[tuple(near.T)]
         inside = np.asarray(obstacle.contains(pts.reshape(-1, 3))).reshape(pts.shape[:2])
         fraction[tuple(near.T)] = inside.mean(axis=-1)
-        hit = inside.any(axis=-1)  # a sample point inside proves the touch: coal decides only the others
-        hit[~hit] = _touches(grid, obstacle, near[~hit])
-        touched[tuple(near.T)] = hit
+        touched[tuple(near.T)] = True
     return fraction, touched
 
 
