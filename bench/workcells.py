@@ -5,7 +5,7 @@
 For each catalogue and family: `modsyn tasks generate --workcell FAMILY --set CAT --seed 7 --count N --targets 10`
 into ROOT/CAT/FAMILY/tasks (ROOT: bench/results/workcells unless --root; skipped when present: the same seed writes
 the same files), then `modsyn bench --sets that --stop-at-first` (resumes where runs exist). Last, ROOT/table.md sums
-up every family's runs.csv: sets found, evaluations and seconds to first, and each method's mean time to first over the baseline's (genetic).
+up every family's runs.csv: sets found, evaluations and seconds to first, the first robot's cost, and each method's mean time to first over the baseline's (genetic).
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ def summary(root: Path = ROOT, baseline: str = "genetic") -> str:
     """One row per catalogue, family and method; the last column is the method's mean time to first over the
     baseline's in the same run (the issue's bar: <= 0.25)."""
     head = ["set", "family", "method", "found", "evaluations to first, median", "mean", "time to first, median (s)",
-            "mean (s)", f"mean time / {baseline}'s"]
+            "mean (s)", "cost of first, mean", f"mean time / {baseline}'s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for ms in SETS:
         for family in FAMILIES:
@@ -49,8 +49,9 @@ def summary(root: Path = ROOT, baseline: str = "genetic") -> str:
                 sec = [float(r["first_seconds"]) for r in found]
                 means[method] = statistics.mean(sec) if sec else float("nan")
                 cells = [ms, family, method, f"{len(found)}/{len(runs)}"]
+                cost = [float(r["first_cost"]) for r in found]
                 cells += [f"{statistics.median(ev):g}", f"{statistics.mean(ev):.2f}", f"{statistics.median(sec):.2f}",
-                          f"{statistics.mean(sec):.2f}"] if found else ["-"] * 4
+                          f"{statistics.mean(sec):.2f}", f"{statistics.mean(cost):.3f}"] if found else ["-"] * 5
                 cells.append("" if method == baseline or baseline not in means else
                              f"{means[method] / means[baseline]:.2f}")
                 lines.append("| " + " | ".join(cells) + " |")
