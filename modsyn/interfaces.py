@@ -247,6 +247,14 @@ class Prepares(Protocol):
 
 
 @runtime_checkable
+class AsksProbe(Protocol):
+    """A heuristic that says whether best-first should first follow its best child from the root to one complete
+    robot (the searchers' `probe`, where not set): a property of how its estimates were measured to behave."""
+
+    def wants_probe(self, module_set: "ModuleSet", task: "Task") -> bool: ...
+
+
+@runtime_checkable
 class BatchEvaluator(Protocol):
     """An evaluator that evaluates several (robot, task) pairs in one batched computation."""
 

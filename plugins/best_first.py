@@ -9,6 +9,12 @@ feasible robot of cost c* is known no node whose bound reaches c* is pushed or e
 could improve on c*. Before the first feasible robot only the checks prune, so the order of everything else, and the
 robots evaluated up to the first, stay those of Algorithm 1.
 
+`probe` (both searchers): before best-first, follow the heuristic's best child from the root to one complete robot
+and evaluate it, its siblings waiting in the open set; then best-first as above, ordered by h alone (no bias stays in
+the open set; it holds the probe path's siblings too, so what follows may differ from Algorithm 1's order). It saves
+the returns to shallower nodes that a heuristic whose estimates fall with depth causes (docs/workcells.md). Unset, it
+is what the heuristic asks for (`AsksProbe`), else off.
+
 `anytime` (the default of `modsyn search`): bounded best-first, which goes on after the first feasible robot with
 the incumbent's cost as the bound; the least bound over its open set is the reported lower bound. Other sources of
 robots can take turns with it after the first robot, one evaluation each (`improve`, `*_share`):
@@ -34,23 +40,29 @@ import numpy as np
 from modsyn.arrangement import Arrangement
 from modsyn.bounds import CHECKS, Pruner
 from modsyn.hookspecs import hookimpl
-from modsyn.interfaces import Configurable, Option, at_least
+from modsyn.interfaces import AsksProbe, Configurable, Option, at_least
 
 # a node whose bound is within this of the incumbent's cost cannot improve on it (bounds carry rounding of 1e-12)
 TOL = 1e-9
 IMPROVERS = ("neighbours", "frontier", "sweep")
+PROBE_HELP = ("first follow the heuristic's best child from the root to one complete robot, then best-first "
+              "(default: as the heuristic asks, e.g. the network's file; else off, Algorithm 1)")
 
 
 class Frontier:
     """The heuristic-ordered open set, with the bound of every open node kept beside it (lazily deleted)."""
 
-    def __init__(self, ctx, pruner: Pruner, prune: bool, counts: dict):
+    def __init__(self, ctx, pruner: Pruner, prune: bool, counts: dict, probe: bool = False):
         self.ctx, self.pruner, self.prune, self.counts = ctx, pruner, prune, counts
         self.order = itertools.count()  # ties pop first-in first-out, so equal h values keep a deterministic order
         root = Arrangement(ctx.module_set)
         self.heap = [(0.0, next(self.order), root, pruner.root_bound())]
         self.bounds = [(self.heap[0][3], self.heap[0][1])]
         self.closed: set[int] = set()
+        # the probe: from the root, each node's best child next, until a complete robot is evaluated or the path
+        # ends; its siblings wait in the heap as usual
+        self.probing = probe
+        self.next = self.heap.pop() if probe else None  # the probe's next node: open, but out of the heap
 
     def incumbent(self) -> float:
         return self.ctx.best.cost if self.ctx.best is not None else math.inf
@@ -62,17 +74,22 @@ class Frontier:
         return self.bounds[0][0] if self.bounds else math.inf
 
     def __bool__(self) -> bool:
-        return bool(self.heap)
+        return bool(self.heap) or self.next is not None
 
     def step(self):
         """Pop one node and evaluate or expand it; returns the evaluation, or None after an expansion (or when a
         node was dropped). A budget that runs out inside leaves the node open, so the bound stays certified."""
-        _, order, node, bound = heapq.heappop(self.heap)
+        if self.next is not None:
+            (_, order, node, bound), self.next = self.next, None
+        else:
+            self.probing = False  # the probe ended without a robot: best-first from here
+            _, order, node, bound = heapq.heappop(self.heap)
         if self.prune and bound >= self.incumbent() - TOL:
             self.counts["incumbent"] += 1
             self.closed.add(order)
             return None
         if node.complete:
+            self.probing = False
             ev = self.ctx.evaluate(node, verdict=True)
             self.closed.add(order)
             return ev
@@ -89,10 +106,13 @@ class Frontier:
             bounds.append(b)
         if kids:
             h = self.ctx.score(node, kids)
-            for child, value, b in zip(kids, h, bounds):
-                k = next(self.order)
-                heapq.heappush(self.heap, (-float(value), k, child, b))
-                heapq.heappush(self.bounds, (b, k))
+            entries = [(-float(value), next(self.order), child, b) for child, value, b in zip(kids, h, bounds)]
+            if self.probing:
+                self.next = min(entries, key=lambda e: e[:2])
+            for e in entries:
+                if e is not self.next:
+                    heapq.heappush(self.heap, e)
+                heapq.heappush(self.bounds, (e[3], e[1]))
         self.closed.add(order)
         return None
 
@@ -183,10 +203,12 @@ class BestFirst(Configurable):
     name = "best-first"
     description = "best-first search over the module tree (Algorithm 1), guided by a heuristic plugin"
     options = {"bound": Option(False, bool, "bounded best-first: drop nodes that fail a necessary check or cannot "
-                                            "beat the incumbent's cost")}
+                                            "beat the incumbent's cost"),
+               "probe": Option(None, bool, PROBE_HELP)}
 
-    def __init__(self, registry=None, *, bound):
+    def __init__(self, registry=None, *, bound, probe):
         self.bound = bound
+        self.probe = probe
 
     def _setup(self, ctx):
         if ctx.heuristic is None:
@@ -198,9 +220,14 @@ class BestFirst(Configurable):
             ctx.stats["pruned_nodes"] = counts  # the same dict, so the counts stay current while the search runs
         return pruner, counts
 
+    def _probe(self, ctx) -> bool:
+        if self.probe is not None:
+            return self.probe
+        return isinstance(ctx.heuristic, AsksProbe) and bool(ctx.heuristic.wants_probe(ctx.module_set, ctx.task))
+
     def run(self, ctx):
         pruner, counts = self._setup(ctx)
-        frontier = Frontier(ctx, pruner, self.bound, counts)
+        frontier = Frontier(ctx, pruner, self.bound, counts, self._probe(ctx))
         while frontier:
             ctx.lower_bound = frontier.lower_bound()
             ev = frontier.step()
@@ -223,10 +250,11 @@ class Anytime(BestFirst):
         "sweep_share": Option(1, int, "evaluations the sweep takes per turn (more: the bound rises sooner)",
                               at_least(1)),
         "prove": Option(False, bool, "add the sweep, with at least 4 evaluations per turn, to close the gap sooner"),
+        "probe": Option(None, bool, PROBE_HELP),
     }
 
-    def __init__(self, registry=None, *, improve, restart, frontier_share, sweep_share, prove):
-        super().__init__(registry, bound=True)
+    def __init__(self, registry=None, *, improve, restart, frontier_share, sweep_share, prove, probe):
+        super().__init__(registry, bound=True, probe=probe)
         parts = [p.strip() for p in improve.split(",") if p.strip()] + (["sweep"] if prove else [])
         self.improve = tuple(p for p in IMPROVERS if p in parts)
         self.restart = restart
@@ -237,7 +265,7 @@ class Anytime(BestFirst):
     def run(self, ctx):
         pruner, counts = self._setup(ctx)
         # one list so that a restarted open set replaces the old one everywhere
-        frontier = [Frontier(ctx, pruner, True, counts)]
+        frontier = [Frontier(ctx, pruner, True, counts, self._probe(ctx))]
         sweep = Sweep(ctx, pruner) if "sweep" in self.improve else None
         ctx.stats["neighbourhoods"] = 0
         ctx.stats["restarts"] = 0

@@ -37,6 +37,7 @@ def prefixes(a: Arrangement):
 def searchers():
     reg = registry()
     return [("best-first", {}, "none"), ("best-first", {"bound": True}, "ha-nlp"), ("anytime", {}, "ha-nlp"),
+            ("best-first", {"bound": True, "probe": True}, "ha-nlp"), ("anytime", {"probe": True}, "none"),
             ("anytime", {"improve": "neighbours,frontier,sweep", "restart": True}, "none"), ("exhaustive", {}, None),
             ("genetic", {"population": 8}, None)], reg
 
@@ -114,7 +115,7 @@ def test_the_bound_is_certified_at_every_budget(name):
 def test_anytime_exhausts_a_small_task_with_gap_zero(name):
     ms, task, optimum, evaluations = st.small_task(name)
     for heuristic, opts in (("none", {}), ("ha-nlp", {}), ("ha-nlp", {"improve": "neighbours,frontier,sweep"}),
-                            ("none", {"prove": True})):
+                            ("none", {"prove": True}), ("ha-nlp", {"probe": True})):
         searcher = registry().searcher("anytime", **opts)
         result, _ = run(name, searcher, heuristic, Budget(evaluations=len(evaluations)))
         assert result.best.cost == pytest.approx(optimum, abs=1e-12)

@@ -23,6 +23,7 @@ from modsyn.interfaces import OptionError
 from modsyn.module import Joint, Module
 from modsyn.moduleset import ModuleSet
 from modsyn.registry import registry
+from modsyn.search import Budget, search
 from modsyn.synthetic import random_kit
 from modsyn_plugins.dqn import env
 from modsyn_plugins.dqn import train as dqn_train
@@ -473,6 +474,45 @@ def test_targets_combine_by_sum_or_by_the_worst_and_a_network_keeps_its_own(hebi
         DQNHeuristic(weights=str(tmp_path / "w.pt")).score(parent, children, task)
     with pytest.raises(ValueError, match="combine"):
         dqn_train.train(hebi11, tmp_path / "run", episodes=1, progress=False, combine="mean")
+
+
+def test_a_probe_first_evaluates_the_heuristics_greedy_path_and_a_network_file_can_ask_for_it(hebi11, tmp_path):
+    """With `probe`, best-first's first robot is the one reached from the root by always taking the child the
+    heuristic scores highest (worked out here from the heuristic's own scores); without it, Algorithm 1's heap order.
+    A network's file may ask for the probe (`probe: true`), an explicit option overrides it, a bad value is refused."""
+    import shutil
+    from modsyn.bounds import Pruner
+    task = random_task(np.random.default_rng(11), 6, 4)
+    stack = EvaluatorStack([registry().evaluator("casadi-ik")])
+    heuristic = DQNHeuristic(weights="hebi-11")
+    pruner = Pruner(task, hebi11, stack.names)
+    node = Arrangement(hebi11)
+    while not node.complete:
+        kids = [c for c, *_ in pruner.expand(node)]
+        node = kids[int(np.argmax(heuristic.score(node, kids, task)))]  # the first of equals, as the heap's order
+
+    def first_evaluated(h, **options):
+        seen = {}
+        search(task, hebi11, registry().searcher("best-first", **options), stack, h, Budget(evaluations=1),
+               on_progress=lambda ctx: seen.setdefault("ctx", ctx))
+        (a,) = seen["ctx"].cache
+        return a
+
+    assert first_evaluated(heuristic, probe=True) == node
+    assert first_evaluated(heuristic, probe=False) != node  # on this task Algorithm 1 evaluates another robot first
+    assert first_evaluated(heuristic) == first_evaluated(heuristic, probe=False)  # hebi-11's file asks for none
+    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
+    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
+    record["probe"] = True
+    (tmp_path / "w.json").write_text(json.dumps(record))
+    asks = DQNHeuristic(weights=str(tmp_path / "w.pt"))
+    assert asks.wants_probe(hebi11, task) and not heuristic.wants_probe(hebi11, task)
+    assert first_evaluated(asks) == node
+    assert first_evaluated(asks, probe=False) == first_evaluated(heuristic, probe=False)
+    record["probe"] = "yes"
+    (tmp_path / "w.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"w\.pt: probe 'yes'"):
+        DQNHeuristic(weights=str(tmp_path / "w.pt")).wants_probe(hebi11, task)
 
 
 def test_depth_bonus_adds_per_target_and_module_of_depth_and_a_network_keeps_its_own(hebi11, tmp_path):

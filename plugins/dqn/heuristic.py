@@ -19,6 +19,11 @@ only the second can be feasible, and only the worst target tells them apart. Whe
 targets (hebi-16-torque in workcells, docs/workcells.md) the worst target is the better guide. Each network's file
 records the rule it was validated with (`combine` in its configuration; `sum` where none is named), its default.
 
+`depth_bonus` b adds b N (|A| + 1) to every child of A: where a network's estimates fall as an arm grows, plain
+best-first keeps going back to shallower nodes, and the bonus levels them (a greedy bias, as in weighted A*: sooner
+to a feasible robot, which may cost a little more). A network's file may name its own (`depth_bonus`, chosen after
+training on development scenes: docs/workcells.md); 0 otherwise, which is eq. (11).
+
 Which network: the catalogue's own shipped weights where they exist (trained for exactly its modules), else the
 shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16
 (asked for by name only: `modsyn search` picks dqn by default only where a catalogue's own network ships). A
@@ -89,12 +94,14 @@ def _depth_bonus_error(v) -> str | None:
 class LoadedNetwork:
     """A network with what it needs to score one catalogue: its input form, and the catalogue as arrays."""
 
-    def __init__(self, net, config: dict, module_set, depth_bonus=0.0):
+    def __init__(self, net, config: dict, module_set, depth_bonus=0.0, probe=False):
         self.net, self.config, self.module_set = net, config, module_set
-        if not isinstance(depth_bonus, (int, float)) or isinstance(depth_bonus, bool) \
-                or _depth_bonus_error(depth_bonus):  # a checkpoint file's field, so refused by name
+        # fields of a checkpoint's file, so refused by name
+        if not isinstance(depth_bonus, (int, float)) or isinstance(depth_bonus, bool) or _depth_bonus_error(depth_bonus):
             raise ValueError(f"depth_bonus {depth_bonus!r} is not a finite number >= 0")
-        self.depth_bonus = float(depth_bonus)
+        if not isinstance(probe, bool):
+            raise ValueError(f"probe {probe!r} is not true or false")
+        self.depth_bonus, self.probe = float(depth_bonus), probe
         self._task = None  # (task, parameter versions, targets, grid features, frozen head) of the last task scored
         params = list(net.parameters())
         self._first, self._last = params[0], params[-1]
@@ -226,7 +233,8 @@ class DQNHeuristic(Configurable):
             path = self.weights_for(module_set, task)
             net, record = load_network(path)
             try:
-                self._nets[key] = LoadedNetwork(net, record["config"], module_set, record.get("depth_bonus", 0.0))
+                self._nets[key] = LoadedNetwork(net, record["config"], module_set, record.get("depth_bonus", 0.0),
+                                                record.get("probe", False))
             except ValueError as e:
                 raise ValueError(f"{path}: {e}") from None
         return self._nets[key]
@@ -236,6 +244,10 @@ class DQNHeuristic(Configurable):
 
     def q_values(self, arrangement, task) -> np.ndarray:
         return self.network(arrangement.module_set, task).q_values(arrangement, task)
+
+    def wants_probe(self, module_set, task) -> bool:
+        """`AsksProbe`: what the network's file says (`probe`; off where it says nothing)."""
+        return self.network(module_set, task).probe
 
     def score(self, parent, children, task) -> np.ndarray:
         loaded = self.network(parent.module_set, task)
