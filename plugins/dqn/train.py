@@ -146,10 +146,11 @@ def evaluator_stack(reg, seed: int, torque: bool) -> EvaluatorStack:
 
 
 def validate(heuristic, pairs, stack_factory, evaluations: int, seconds: float | None):
-    """The graph search on (catalogue, task) pairs: (sets solved, mean evaluations to first, mean seconds)."""
+    """The graph search on (catalogue, task) pairs: (sets solved, mean evaluations to first, mean seconds). Always
+    Algorithm 1, without the probe a network's file may ask for later: checkpoints are compared under one search."""
     found, evals, secs = 0, [], []
     for ms, task in pairs:
-        res = search(task, ms, registry().searcher("best-first"), stack_factory(ms), heuristic,
+        res = search(task, ms, registry().searcher("best-first", probe=False), stack_factory(ms), heuristic,
                      Budget(seconds, evaluations))
         if res.first_feasible:
             found += 1
