@@ -34,8 +34,9 @@ GRAVITY = 9.81  # pinocchio's default, which the torque evaluator uses
 CHECKS = ("length", "base", "torque")
 # geometric slack in favour of keeping a robot, so that rounding never decides a check against a feasible one
 SLACK = 1e-9
+# the open segment's pose after a joint, shared: poses are only ever multiplied, never changed
 _EYE4 = np.eye(4)
-_EYE4.setflags(write=False)  # the open segment's pose after a joint, shared: poses are only ever multiplied, never changed
+_EYE4.setflags(write=False)
 
 
 class Completions:
@@ -194,8 +195,9 @@ class Pruner:
         self._segments: dict[tuple, tuple] = {}
         self._axes: dict[tuple, tuple] = {}  # `_first_axis` by prefix
         # per module, |output - centre of mass| and |centre of mass| (`torque_bound`'s R_k and D_k terms)
-        self._com_offsets = [(float(np.linalg.norm(M[:3, 3] - np.asarray(m.com, dtype=float))),
-                              float(np.linalg.norm(np.asarray(m.com, dtype=float)))) for M, m in zip(self.mats, ms.modules)]
+        coms = [np.asarray(m.com, dtype=float) for m in ms.modules]
+        self._com_offsets = [(float(np.linalg.norm(M[:3, 3] - c)), float(np.linalg.norm(c)))
+                             for M, c in zip(self.mats, coms)]
 
     def completions(self, arrangement: Arrangement) -> int:
         """How many complete arrangements start with `arrangement` (itself included when complete)."""
@@ -336,7 +338,7 @@ class Pruner:
             T_child = T_open @ self.mats[j]
             # the same sum, in the same order, as Chain.of(child).reach
             t = T_child[:3, 3]
-            end = math.sqrt(t.dot(t))  # np.linalg.norm(t) exactly (its sum of squares, correctly rounded root), faster
+            end = math.sqrt(t.dot(t))  # np.linalg.norm(t) exactly (its sum of squares, rounded root), faster
             reach = closed + end
             extra = self.least_extra_cost(j, length + 1, self.far - task.eps_p - reach)
             if not math.isfinite(extra):

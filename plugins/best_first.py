@@ -60,9 +60,8 @@ class Frontier:
         self.bounds = [(self.heap[0][3], self.heap[0][1])]
         self.closed: set[int] = set()
         # the probe: from the root, each node's best child next, until a complete robot is evaluated or the path
-        # ends; its siblings wait in the heap as usual
-        self.probing = probe
-        self.next = self.heap.pop() if probe else None  # the probe's next node: open, but out of the heap
+        # ends; its siblings wait in the heap as usual. `next` is its next node: open, but out of the heap
+        self.next = self.heap.pop() if probe else None
 
     def incumbent(self) -> float:
         return self.ctx.best.cost if self.ctx.best is not None else math.inf
@@ -79,17 +78,16 @@ class Frontier:
     def step(self):
         """Pop one node and evaluate or expand it; returns the evaluation, or None after an expansion (or when a
         node was dropped). A budget that runs out inside leaves the node open, so the bound stays certified."""
-        if self.next is not None:
+        probing = self.next is not None  # once it is None the probe is over, for good
+        if probing:
             (_, order, node, bound), self.next = self.next, None
         else:
-            self.probing = False  # the probe ended without a robot: best-first from here
             _, order, node, bound = heapq.heappop(self.heap)
         if self.prune and bound >= self.incumbent() - TOL:
             self.counts["incumbent"] += 1
             self.closed.add(order)
             return None
         if node.complete:
-            self.probing = False
             ev = self.ctx.evaluate(node, verdict=True)
             self.closed.add(order)
             return ev
@@ -107,7 +105,7 @@ class Frontier:
         if kids:
             h = self.ctx.score(node, kids)
             entries = [(-float(value), next(self.order), child, b) for child, value, b in zip(kids, h, bounds)]
-            if self.probing:
+            if probing:
                 self.next = min(entries, key=lambda e: e[:2])
             for e in entries:
                 if e is not self.next:

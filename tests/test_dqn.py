@@ -426,8 +426,7 @@ def test_shipped_network_repeats_its_recorded_validation(set_name):
         pairs = [(ms, t) for t in tasks] + dqn_train.validation_workcells(
             cfg["validation_seed"], cfg["validation_workcells"], cfg["validation_targets"], [ms])
         assert len(pairs) == best["of"]
-        # validated before a depth bonus was chosen for it (docs/workcells.md): searched as it was validated
-        found, _, _ = dqn_train.validate(DQNHeuristic(weights=set_name, depth_bonus=0.0), pairs,
+        found, _, _ = dqn_train.validate(DQNHeuristic(weights=set_name), pairs,
                                          lambda m: dqn_train.evaluator_stack(reg, cfg["seed"], "torque" in m.checks),
                                          cfg["validation_evaluations"], None)
         # recorded under a time limit as well; an evaluation budget alone can only find more
@@ -513,35 +512,3 @@ def test_a_probe_first_evaluates_the_heuristics_greedy_path_and_a_network_file_c
     (tmp_path / "w.json").write_text(json.dumps(record))
     with pytest.raises(ValueError, match=r"w\.pt: probe 'yes'"):
         DQNHeuristic(weights=str(tmp_path / "w.pt")).wants_probe(hebi11, task)
-
-
-def test_depth_bonus_adds_per_target_and_module_of_depth_and_a_network_keeps_its_own(hebi11, tmp_path):
-    """depth_bonus b: every child of a parent of depth d is scored b * N * (d + 1) higher than without it (the sum
-    of eq. 11 otherwise unchanged), so children of different depths are compared with the bonus; a network whose
-    record names one is searched with it unless the option says otherwise; a bad recorded value is refused."""
-    import shutil
-    task = random_task(np.random.default_rng(4), 5, 3)
-    plain = DQNHeuristic(weights="hebi-11", depth_bonus=0.0)
-    for names in (["base-up"], ["base-up", "X5-9", "link-0.25"]):
-        parent = Arrangement.from_names(hebi11, names)
-        children = parent.children()
-        base = plain.score(parent, children, task)
-        got = DQNHeuristic(weights="hebi-11", depth_bonus=0.02).score(parent, children, task)
-        np.testing.assert_allclose(got - base, 0.02 * 5 * (len(names) + 1), rtol=1e-6)  # float32 scores
-    assert DQNHeuristic(weights="hebi-11").network(hebi11).depth_bonus == 0.0  # none recorded: eq. 11
-    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
-    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
-    record["depth_bonus"] = 0.01
-    (tmp_path / "w.json").write_text(json.dumps(record))
-    recorded = DQNHeuristic(weights=str(tmp_path / "w.pt")).score(parent, children, task)
-    np.testing.assert_allclose(recorded - base, 0.01 * 5 * 4, rtol=1e-6)
-    overridden = DQNHeuristic(weights=str(tmp_path / "w.pt"), depth_bonus=0.0).score(parent, children, task)
-    np.testing.assert_array_equal(overridden, base)
-    for bad in (-0.1, float("inf")):
-        with pytest.raises(OptionError, match="depth_bonus"):
-            registry().heuristic("dqn", depth_bonus=bad)
-    for bad in (-1, "0.01", None, True):
-        record["depth_bonus"] = bad
-        (tmp_path / "w.json").write_text(json.dumps(record))
-        with pytest.raises(ValueError, match=r"w\.pt: depth_bonus"):
-            DQNHeuristic(weights=str(tmp_path / "w.pt")).score(parent, children, task)

@@ -19,10 +19,8 @@ only the second can be feasible, and only the worst target tells them apart. Whe
 targets (hebi-16-torque in workcells, docs/workcells.md) the worst target is the better guide. Each network's file
 records the rule it was validated with (`combine` in its configuration; `sum` where none is named), its default.
 
-`depth_bonus` b adds b N (|A| + 1) to every child of A: where a network's estimates fall as an arm grows, plain
-best-first keeps going back to shallower nodes, and the bonus levels them (a greedy bias, as in weighted A*: sooner
-to a feasible robot, which may cost a little more). A network's file may name its own (`depth_bonus`, chosen after
-training on development scenes: docs/workcells.md); 0 otherwise, which is eq. (11).
+A network's file may also ask best-first to probe first (`probe`, `wants_probe`): where its estimates fall as an
+arm grows, plain best-first keeps going back to shallower nodes (docs/workcells.md).
 
 Which network: the catalogue's own shipped weights where they exist (trained for exactly its modules), else the
 shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16
@@ -36,7 +34,6 @@ trained on orientations yet.
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -87,21 +84,14 @@ def _resolve(weights) -> Path:
     return p
 
 
-def _depth_bonus_error(v) -> str | None:
-    return None if math.isfinite(v) and v >= 0 else "must be a finite number >= 0"
-
-
 class LoadedNetwork:
     """A network with what it needs to score one catalogue: its input form, and the catalogue as arrays."""
 
-    def __init__(self, net, config: dict, module_set, depth_bonus=0.0, probe=False):
+    def __init__(self, net, config: dict, module_set, probe=False):
         self.net, self.config, self.module_set = net, config, module_set
-        # fields of a checkpoint's file, so refused by name
-        if not isinstance(depth_bonus, (int, float)) or isinstance(depth_bonus, bool) or _depth_bonus_error(depth_bonus):
-            raise ValueError(f"depth_bonus {depth_bonus!r} is not a finite number >= 0")
-        if not isinstance(probe, bool):
+        if not isinstance(probe, bool):  # a checkpoint file's field, so refused by name
             raise ValueError(f"probe {probe!r} is not true or false")
-        self.depth_bonus, self.probe = float(depth_bonus), probe
+        self.probe = probe
         self._task = None  # (task, parameter versions, targets, grid features, frozen head) of the last task scored
         params = list(net.parameters())
         self._first, self._last = params[0], params[-1]
@@ -178,16 +168,12 @@ class DQNHeuristic(Configurable):
         "combine": Option(None, str, "how the targets' Q-values combine: sum (eq. 11) or min (N times the worst "
                                      "target's); default: the one the network was validated with",
                           lambda v: None if v in COMBINE else f"must be one of {', '.join(COMBINE)}"),
-        "depth_bonus": Option(None, float, "added to h per target and per module of depth, against estimates that "
-                                           "fall with depth (0: eq. 11); default: the network's recorded one",
-                              _depth_bonus_error),
     }
 
-    def __init__(self, registry=None, *, weights, past_cost, combine, depth_bonus):
+    def __init__(self, registry=None, *, weights, past_cost, combine):
         self.weights = None if weights is None else str(weights)  # typed and checked by the option table
         self.past_cost = past_cost
         self.combine = combine
-        self.depth_bonus = depth_bonus
         self._nets: dict = {}
         self._in_memory = None  # (network, config) of a network being trained
 
@@ -233,8 +219,7 @@ class DQNHeuristic(Configurable):
             path = self.weights_for(module_set, task)
             net, record = load_network(path)
             try:
-                self._nets[key] = LoadedNetwork(net, record["config"], module_set, record.get("depth_bonus", 0.0),
-                                                record.get("probe", False))
+                self._nets[key] = LoadedNetwork(net, record["config"], module_set, record.get("probe", False))
             except ValueError as e:
                 raise ValueError(f"{path}: {e}") from None
         return self._nets[key]
@@ -254,6 +239,4 @@ class DQNHeuristic(Configurable):
         q = loaded.q_values(parent, task, mask=False)  # one batched forward pass serves every child
         q = q.sum(axis=0) if (self.combine or loaded.combine) == "sum" else len(q) * q.min(axis=0)
         past = len(task.targets) * task.cost(parent) if self.past_cost else 0.0
-        bonus = loaded.depth_bonus if self.depth_bonus is None else self.depth_bonus
-        past -= bonus * len(task.targets) * (len(parent) + 1)  # every child is one module deeper than the parent
         return np.array([q[c.indices[-1]] for c in children]) - past
