@@ -115,7 +115,49 @@ def widen_to_overlap(net):
     return wide
 
 
-def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channels: int = 16, grid_shape=(5, 5, 5)):
+KINEMATIC = 13  # the inputs of `chain_summary`
+
+
+def chain_summary(sequence, target):
+    """What the arrangement so far is, as geometry, from its modules' features alone (B x KINEMATIC): the shoulder
+    (the first joint's frame, fixed whatever the angles; the arm's end while it has no joint), the end's position and
+    tool axis at zero angles, and the target against the shoulder: its distance d, the length L of every offset past
+    the shoulder (no angles can carry the tip farther than L from it), the surplus L - d, and its height over the
+    shoulder. A multilayer network can hardly learn this composition of rotations across kits; here it is exact."""
+    torch = _torch()
+    from modsyn.module import KINDS
+    k = len(KINDS)
+    B, L, _ = sequence.shape
+    present = sequence.abs().sum(-1) > 0
+    offset = sequence[..., k:k + 3]
+    z, x = sequence[..., k + 3:k + 6], sequence[..., k + 6:k + 9]
+    rot = torch.stack([x, torch.linalg.cross(z, x), z], dim=-1)  # columns: the output frame's axes
+    eye = torch.eye(3, dtype=sequence.dtype).expand(B, L, 3, 3)
+    rot = torch.where(present[..., None, None], rot, eye)
+    joint = sequence[..., KINDS.index("actuator")] > 0.5
+    position = torch.zeros(B, 3, dtype=sequence.dtype)
+    frame = torch.eye(3, dtype=sequence.dtype).expand(B, 3, 3)
+    shoulder = torch.zeros(B, 3, dtype=sequence.dtype)
+    jointed = torch.zeros(B, dtype=torch.bool)
+    beyond = torch.zeros(B, dtype=sequence.dtype)  # offsets past the shoulder
+    for i in range(L):
+        step = (frame @ offset[:, i, :, None]).squeeze(-1)
+        beyond = beyond + torch.where(jointed, torch.linalg.vector_norm(offset[:, i], dim=-1), 0.0)
+        position = position + step
+        frame = frame @ rot[:, i]
+        now = joint[:, i] & ~jointed
+        shoulder = torch.where(now[:, None], position, shoulder)
+        jointed = jointed | joint[:, i]
+    shoulder = torch.where(jointed[:, None], shoulder, position)
+    gap = torch.linalg.vector_norm(target[:, :3] - shoulder, dim=-1)
+    return torch.cat([shoulder, position, frame[..., 2], torch.stack(
+        [gap, beyond, beyond - gap], dim=1), (target[:, 2] - shoulder[:, 2])[:, None]], dim=1)
+
+
+def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channels: int = 16, grid_shape=(5, 5, 5),
+                    kinematics: bool = False):
+    """`kinematics`: the trunk also reads `chain_summary` (appended last, so `with_kinematics` can add it to a
+    trained network without changing a score)."""
     torch = _torch()
     nn = torch.nn
 
@@ -124,14 +166,14 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
 
         def __init__(self):
             super().__init__()
-            self.n_max = n_max
+            self.n_max, self.kinematics = n_max, kinematics
             self.encode = nn.Sequential(nn.Linear(FEATURES, embed), nn.ReLU(), nn.Linear(embed, embed), nn.ReLU())
             self.conv = _conv(torch, OBSTACLE_INPUTS["overlap"], channels)
             with torch.no_grad():
                 n_conv = self.conv(torch.zeros(1, OBSTACLE_INPUTS["overlap"], *grid_shape)).shape[1]
             # sequence | catalogue mean, max | sums of the sequence's raw features (joints, mass, offsets) | torque
             # check | target | obstacles
-            n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv
+            n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv + (KINEMATIC if kinematics else 0)
             self.trunk = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
                                        nn.Linear(hidden, hidden), nn.ReLU())
             # Q(s, m) = w . relu(A h(s) + B e(m) + b): a two-layer scorer of (state, candidate), cheap for many m
@@ -154,12 +196,29 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             present = (sequence.abs().sum(-1, keepdim=True) > 0).to(sequence.dtype)
             e_seq = self.encode(sequence) * present
             reach = torch.linalg.vector_norm(sequence[..., 5:8], dim=-1).sum(1, keepdim=True)
-            x = torch.cat([e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.unsqueeze(1).float(),
-                           target, grid_features], dim=1)
+            parts = [e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.unsqueeze(1).float(),
+                     target, grid_features]
+            if self.kinematics:
+                parts.append(chain_summary(sequence, target))
+            x = torch.cat(parts, dim=1)
             h = self.state_to_score(self.trunk(x))
             return self.score(torch.relu(h.unsqueeze(1) + self.module_to_score(e_kit))).squeeze(-1)
 
     return UniversalQNetwork()
+
+
+def with_kinematics(net):
+    """A copy of a universal network that also reads `chain_summary`, through new trunk inputs whose weights are 0:
+    every score stays as it was, and fine-tuning learns to use them."""
+    torch = _torch()
+    first = net.trunk[0]
+    wide = build_universal(net.n_max, net.encode[0].out_features, first.out_features, net.conv[0].out_channels,
+                           kinematics=True)
+    state = net.state_dict()
+    w = state["trunk.0.weight"]
+    state["trunk.0.weight"] = torch.cat([w, torch.zeros(w.shape[0], KINEMATIC, dtype=w.dtype)], dim=1)
+    wide.load_state_dict(state)
+    return wide
 
 
 def masked(q, mask):
@@ -220,7 +279,8 @@ def network_from_config(cfg: dict):
     try:
         arch = cfg.get("architecture", "one-hot")
         if arch == "universal":
-            return build_universal(int(cfg["n_max"]), int(cfg["embed"]), int(cfg["hidden"]), int(cfg["channels"]))
+            return build_universal(int(cfg["n_max"]), int(cfg["embed"]), int(cfg["hidden"]), int(cfg["channels"]),
+                                   kinematics=bool(cfg.get("kinematics", False)))
         if arch == "one-hot":
             return build_network(int(cfg["n_max"]), len(cfg["modules"]), tuple(int(g) for g in cfg["grid_shape"]),
                                  int(cfg["hidden"]), int(cfg["channels"]), obstacle_input(cfg))

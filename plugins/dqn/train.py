@@ -74,6 +74,7 @@ class Config:
     n_max: int = 16                  # the longest arrangement the network's state holds
     max_modules: int = 48            # the largest catalogue the replay store holds
     embed: int = 64
+    kinematics: bool = False         # universal network: the trunk also reads the chain's geometry (chain_summary)
     hidden: int = 256
     channels: int = 16
     validation_count: int = 6
@@ -185,7 +186,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
     from .heuristic import COMBINE, DQNHeuristic, _resolve
     from .network import (OBSTACLE_INPUTS, _torch, load_checkpoint, load_network, masked, network_from_config,
-                          save_checkpoint, widen_to_overlap)
+                          save_checkpoint, widen_to_overlap, with_kinematics)
     torch = _torch()  # on one thread
 
     reg = registry()
@@ -227,6 +228,11 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 init_net.conv[0].out_channels
             config_blob = {**asdict(cfg), "architecture": "one-hot", "modules": list(fixed.names),
                            "grid_shape": list(init_net.grid_shape), "obstacles": "overlap"}
+        else:  # a universal network keeps its form; `kinematics` adds the chain summary to one without it
+            if cfg.kinematics and not init_net.kinematics:
+                init_net = with_kinematics(init_net)
+            cfg.kinematics = init_net.kinematics
+            config_blob = network_config(cfg)
 
     def new_net():
         return network_from_config(config_blob)
