@@ -135,20 +135,20 @@ def chain_summary(sequence, target):
     eye = torch.eye(3, dtype=sequence.dtype).expand(B, L, 3, 3)
     rot = torch.where(present[..., None, None], rot, eye)
     joint = sequence[..., KINDS.index("actuator")] > 0.5
+    used = int(present.any(0).nonzero().max()) + 1 if present.any() else 0  # rows past every arrangement: padding
     position = torch.zeros(B, 3, dtype=sequence.dtype)
     frame = torch.eye(3, dtype=sequence.dtype).expand(B, 3, 3)
-    shoulder = torch.zeros(B, 3, dtype=sequence.dtype)
-    jointed = torch.zeros(B, dtype=torch.bool)
-    beyond = torch.zeros(B, dtype=sequence.dtype)  # offsets past the shoulder
-    for i in range(L):
-        step = (frame @ offset[:, i, :, None]).squeeze(-1)
-        beyond = beyond + torch.where(jointed, torch.linalg.vector_norm(offset[:, i], dim=-1), 0.0)
-        position = position + step
+    positions = [position]
+    for i in range(used):
+        position = position + (frame @ offset[:, i, :, None]).squeeze(-1)
         frame = frame @ rot[:, i]
-        now = joint[:, i] & ~jointed
-        shoulder = torch.where(now[:, None], position, shoulder)
-        jointed = jointed | joint[:, i]
-    shoulder = torch.where(jointed[:, None], shoulder, position)
+        positions.append(position)
+    positions = torch.stack(positions, dim=1)  # B x (used + 1) x 3: the frame after 0, 1, ... modules
+    jointed = joint.any(1)
+    first = joint.to(torch.int64).argmax(1)  # the first actuator (0 where there is none)
+    shoulder = torch.where(jointed[:, None], positions[torch.arange(B), (first + 1).clamp(max=used)], position)
+    after = (torch.arange(L)[None, :] > first[:, None]) & jointed[:, None]
+    beyond = (torch.linalg.vector_norm(offset, dim=-1) * after).sum(1)  # offsets past the shoulder
     gap = torch.linalg.vector_norm(target[:, :3] - shoulder, dim=-1)
     return torch.cat([shoulder, position, frame[..., 2], torch.stack(
         [gap, beyond, beyond - gap], dim=1), (target[:, 2] - shoulder[:, 2])[:, None]], dim=1)
