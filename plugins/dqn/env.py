@@ -17,6 +17,7 @@ from modsyn.task import Box, Grid, Target, Task, random_task
 from modsyn.workcell import FAMILIES, generate_workcell
 
 from .features import FEATURES, KitArrays, masks
+from .reach import REACH, reach_inputs
 
 GRID_SIZE = 2 * 125  # the two obstacle channels of modsyn.occupancy, flattened
 
@@ -130,12 +131,14 @@ def episode_task(rng, n_obstacles: int, cfg, pool: WorkcellPool | None = None, w
 
 # -- replay ---------------------------------------------------------------------------------------------------------
 class ReplayBuffer:
-    """Episodes as (kit slot, module sequence, target, obstacle encoding, reached)."""
+    """Episodes as (kit slot, module sequence, target, obstacle encoding, reached), and with `geometry`, the reach
+    inputs (`reach.reach_inputs`) of each of the episode's states, computed once when it is stored."""
 
-    KEYS = ("kits", "seqs", "lengths", "targets", "grids", "reach")
-
-    def __init__(self, capacity: int, n_max: int, encoding: str = "overlap"):
+    def __init__(self, capacity: int, n_max: int, encoding: str = "overlap", geometry: bool = False):
         self.encoding = encoding
+        self.KEYS = ("kits", "seqs", "lengths", "targets", "grids", "reach") + (("geometry",) if geometry else ())
+        if geometry:
+            self.geometry = np.zeros((capacity, n_max + 1, REACH), dtype=np.float16)
         self.kits = np.zeros(capacity, dtype=np.int64)
         self.seqs = np.full((capacity, n_max), -1, dtype=np.int16)
         self.lengths = np.zeros(capacity, dtype=np.int16)
@@ -144,8 +147,10 @@ class ReplayBuffer:
         self.reach = np.zeros(capacity, dtype=np.float32)
         self.capacity, self.size, self.head = capacity, 0, 0
 
-    def add(self, kit_slot: int, seq, task: Task, reach: float) -> None:
+    def add(self, kit_slot: int, seq, task: Task, reach: float, geometry=None) -> None:
         i = self.head
+        if geometry is not None:
+            self.geometry[i, :len(geometry)] = geometry
         self.kits[i] = kit_slot
         self.seqs[i] = -1
         self.seqs[i, :len(seq)] = seq
@@ -171,6 +176,20 @@ class ReplayBuffer:
         self.size, self.head = n, int(d["head"])
 
 
+def episode_geometry(kits: KitArrays, tables: np.ndarray, seqs, targets, n_max: int) -> list[np.ndarray]:
+    """The reach inputs of every state of each episode (lengths 0 .. len(seq)), in one batched call: `kits` and
+    `tables` (E x LENGTHS x M x 2) hold each episode's catalogue, `targets` (E x 6) its target."""
+    e = np.concatenate([np.full(len(s) + 1, k) for k, s in enumerate(seqs)])
+    t = np.concatenate([np.arange(len(s) + 1) for s in seqs])
+    padded = np.full((len(seqs), n_max), -1, dtype=np.int64)
+    for k, s in enumerate(seqs):
+        padded[k, :len(s)] = s
+    rows = KitArrays(**{f.name: getattr(kits, f.name)[e] for f in fields(KitArrays)})
+    last = padded[e, np.maximum(t - 1, 0)]
+    x = reach_inputs(sequence_features(rows, padded[e], t, n_max), t, last, np.asarray(targets)[e], tables[e])
+    return np.split(x, np.cumsum([len(s) + 1 for s in seqs])[:-1])
+
+
 def sequence_features(kits: KitArrays, seqs: np.ndarray, lengths: np.ndarray, n_max: int) -> np.ndarray:
     """B x n_max x F: the features of each arrangement's first `lengths` modules, zero rows after."""
     B = len(seqs)
@@ -193,11 +212,12 @@ class Batch:
     grid: object
     seqs: np.ndarray
     lengths: np.ndarray
+    geometry: object = None  # B x REACH, for a network with reach inputs
 
     def q(self, net):
         if net.architecture == "one-hot":
             return net(self.one_hot(net.n_max, net.n_modules), self.target, self.grid)
-        return net(self.sequence, self.kit, self.kit_valid, self.torque, self.target, self.grid)
+        return net(self.sequence, self.kit, self.kit_valid, self.torque, self.target, self.grid, self.geometry)
 
     def one_hot(self, n_max: int, n_modules: int):
         """B x n_max x n_modules: row i one-hot over the i-th module, zero rows after the arrangement
@@ -215,7 +235,7 @@ def used_width(kits: KitArrays) -> int:
     return int(np.flatnonzero(kits.valid.any(0)).max()) + 1
 
 
-def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int) -> Batch:
+def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int, geometry=None) -> Batch:
     m = used_width(kits)
     return Batch(torch.from_numpy(sequence_features(kits, seqs, lengths, n_max)),
                  torch.from_numpy(np.ascontiguousarray(kits.features[:, :m])),
@@ -223,12 +243,14 @@ def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int
                  torch.from_numpy(kits.torque.astype(np.float32)),
                  torch.from_numpy(np.asarray(targets, dtype=np.float32)),
                  torch.from_numpy(np.asarray(grids, dtype=np.float32).reshape(-1, 2, 5, 5, 5)),
-                 np.asarray(seqs), np.asarray(lengths))
+                 np.asarray(seqs), np.asarray(lengths),
+                 None if geometry is None else torch.from_numpy(np.asarray(geometry, dtype=np.float32)))
 
 
 def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, torch,
-            encoding: str = "overlap") -> list[tuple[int, ...]]:
-    """Build one arrangement per (kit, task), all at once, sampling modules from softmax(Q / temperature)."""
+            encoding: str = "overlap", tables=None) -> list[tuple[int, ...]]:
+    """Build one arrangement per (kit, task), all at once, sampling modules from softmax(Q / temperature); a network
+    with reach inputs needs each episode's `reach.completion_tables` (`tables`, B x LENGTHS x M x 2)."""
     from .network import masked
     B = len(tasks)
     seqs = np.full((B, n_max), -1, dtype=np.int64)
@@ -241,7 +263,11 @@ def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, to
             idx = np.flatnonzero(~done)
             sub = KitArrays(**{f.name: getattr(kits, f.name)[idx] for f in fields(KitArrays)})
             mask = masks(sub, seqs[idx], lengths[idx])[:, :used_width(sub)]
-            q = make_batch(torch, sub, seqs[idx], lengths[idx], targets[idx], grids[idx], n_max).q(net)
+            geometry = None
+            if getattr(net, "reach", False):
+                geometry = reach_inputs(sequence_features(sub, seqs[idx], lengths[idx], n_max), lengths[idx],
+                                        seqs[idx, np.maximum(lengths[idx] - 1, 0)], targets[idx], tables[idx])
+            q = make_batch(torch, sub, seqs[idx], lengths[idx], targets[idx], grids[idx], n_max, geometry).q(net)
             logits = masked(q, torch.from_numpy(mask)) / max(temperature, 1e-6)
             choice = torch.distributions.Categorical(logits=logits).sample().numpy()
             seqs[idx, lengths[idx]] = choice

@@ -42,6 +42,7 @@ from modsyn.interfaces import Configurable, Option
 from modsyn.occupancy import encoding_of
 
 from .features import KitArrays, module_features
+from .reach import kit_tables, reach_inputs
 from .network import _torch, load_network, masked
 
 WEIGHTS = Path(__file__).parent / "weights"
@@ -109,6 +110,7 @@ class LoadedNetwork:
             self.kit_valid = torch.from_numpy(kit.valid)[None]
             self.torque = torch.tensor([float(kit.torque)])
             self.module_features = np.array([module_features(m) for m in module_set.modules])
+            self.tables = kit_tables(kit) if getattr(net, "reach", False) else None
         elif config["modules"] != list(module_set.names) or config["n_max"] != module_set.n_max:
             raise ValueError(f"network trained for modules {config['modules']} (n_max {config['n_max']}), not for "
                              f"set {module_set.name} {list(module_set.names)}")
@@ -121,7 +123,7 @@ class LoadedNetwork:
         # versions of its first and last parameters are part of the key
         version = (self._first._version, self._last._version)
         if self._task is not None and self._task[0] is task and self._task[1] == version:
-            return self._task[2:]
+            return self._task[2:5]
         torch = _torch()
         local = task.in_base_frame()  # the networks were trained with the base at the origin
         nt = len(local.targets)
@@ -135,7 +137,7 @@ class LoadedNetwork:
                 g = torch.from_numpy(np.array(local.occupancy())).expand(nt, -1, -1, -1)
                 g = self.net.conv(g.unsqueeze(1))
             frozen = None if self.universal else self.net.frozen(t, g)
-        self._task = (task, version, t, g, frozen)
+        self._task = (task, version, t, g, frozen, local.target_array)
         return t, g, frozen
 
     def q_values(self, arrangement, task, mask: bool = True) -> np.ndarray:
@@ -148,8 +150,14 @@ class LoadedNetwork:
             if self.universal:
                 seq = np.zeros((self.net.n_max, self.module_features.shape[1]), dtype=np.float32)
                 seq[:len(arrangement)] = self.module_features[list(arrangement.indices)]
+                geometry = None
+                if self.tables is not None:  # what the arrangement reaches of each target, in the base's frame
+                    n = len(arrangement)
+                    geometry = torch.from_numpy(reach_inputs(
+                        np.broadcast_to(seq, (nt,) + seq.shape), np.full(nt, n),
+                        np.full(nt, arrangement.indices[-1] if n else 0), self._task[5], self.tables))
                 q = self.net.scores(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
-                                    self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g)
+                                    self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g, geometry)
             else:
                 q = self.net.scores_of(arrangement.indices, frozen)
             if mask:

@@ -20,6 +20,7 @@ from pathlib import Path
 from modsyn.files import atomic_write, json_text
 
 from .features import FEATURES
+from .reach import REACH
 
 ARCHITECTURES = ("one-hot", "universal")
 OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}  # Task.occupancy (the paper's), modsyn.occupancy (exact overlap)
@@ -155,9 +156,10 @@ def chain_summary(sequence, target):
 
 
 def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channels: int = 16, grid_shape=(5, 5, 5),
-                    kinematics: bool = False):
-    """`kinematics`: the trunk also reads `chain_summary` (appended last, so `with_kinematics` can add it to a
-    trained network without changing a score)."""
+                    kinematics: bool = False, reach: bool = False):
+    """`kinematics`: the trunk also reads `chain_summary` (appended after the rest, so `with_kinematics` can add it
+    to a trained network without changing a score); `reach`: and, last, `reach.reach_inputs` of the arrangement at
+    the target (computed by the caller, in numpy: `scores(..., geometry=)`)."""
     torch = _torch()
     nn = torch.nn
 
@@ -166,14 +168,15 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
 
         def __init__(self):
             super().__init__()
-            self.n_max, self.kinematics = n_max, kinematics
+            self.n_max, self.kinematics, self.reach = n_max, kinematics, reach
             self.encode = nn.Sequential(nn.Linear(FEATURES, embed), nn.ReLU(), nn.Linear(embed, embed), nn.ReLU())
             self.conv = _conv(torch, OBSTACLE_INPUTS["overlap"], channels)
             with torch.no_grad():
                 n_conv = self.conv(torch.zeros(1, OBSTACLE_INPUTS["overlap"], *grid_shape)).shape[1]
             # sequence | catalogue mean, max | sums of the sequence's raw features (joints, mass, offsets) | torque
             # check | target | obstacles
-            n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv + (KINEMATIC if kinematics else 0)
+            n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv + (KINEMATIC if kinematics else 0) \
+                + (REACH if reach else 0)
             self.trunk = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
                                        nn.Linear(hidden, hidden), nn.ReLU())
             # Q(s, m) = w . relu(A h(s) + B e(m) + b): a two-layer scorer of (state, candidate), cheap for many m
@@ -181,12 +184,13 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             self.module_to_score = nn.Linear(embed, hidden // 2, bias=False)
             self.score = nn.Linear(hidden // 2, 1)
 
-        def forward(self, sequence, kit, kit_valid, torque, target, grid):
+        def forward(self, sequence, kit, kit_valid, torque, target, grid, geometry=None):
             """sequence B x n_max x F (zero rows past the arrangement's end), kit B x M x F, kit_valid B x M,
-            torque B, target B x 6, grid B x 2 x 5 x 5 x 5 -> Q B x M (unmasked)."""
-            return self.scores(sequence, kit, kit_valid, torque, target, self.conv(grid))
+            torque B, target B x 6, grid B x 2 x 5 x 5 x 5, geometry B x REACH (`reach.reach_inputs`, for a
+            `reach` network) -> Q B x M (unmasked)."""
+            return self.scores(sequence, kit, kit_valid, torque, target, self.conv(grid), geometry)
 
-        def scores(self, sequence, kit, kit_valid, torque, target, grid_features):
+        def scores(self, sequence, kit, kit_valid, torque, target, grid_features, geometry=None):
             """`forward` from the grid's convolution features (`conv`), which one task shares across every call."""
             e_kit = self.encode(kit)
             valid = kit_valid.unsqueeze(-1).to(e_kit.dtype)
@@ -200,6 +204,8 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
                      target, grid_features]
             if self.kinematics:
                 parts.append(chain_summary(sequence, target))
+            if self.reach:
+                parts.append(geometry)
             x = torch.cat(parts, dim=1)
             h = self.state_to_score(self.trunk(x))
             return self.score(torch.relu(h.unsqueeze(1) + self.module_to_score(e_kit))).squeeze(-1)
@@ -211,6 +217,8 @@ def with_kinematics(net):
     """A copy of a universal network that also reads `chain_summary`, through new trunk inputs whose weights are 0:
     every score stays as it was, and fine-tuning learns to use them."""
     torch = _torch()
+    if net.reach:  # its last inputs are the reach inputs, which the chain summary would have to go before
+        raise ValueError("with_kinematics takes a universal network without reach inputs")
     first = net.trunk[0]
     wide = build_universal(net.n_max, net.encode[0].out_features, first.out_features, net.conv[0].out_channels,
                            kinematics=True)
@@ -280,7 +288,7 @@ def network_from_config(cfg: dict):
         arch = cfg.get("architecture", "one-hot")
         if arch == "universal":
             return build_universal(int(cfg["n_max"]), int(cfg["embed"]), int(cfg["hidden"]), int(cfg["channels"]),
-                                   kinematics=bool(cfg.get("kinematics", False)))
+                                   kinematics=bool(cfg.get("kinematics", False)), reach=bool(cfg.get("reach", False)))
         if arch == "one-hot":
             return build_network(int(cfg["n_max"]), len(cfg["modules"]), tuple(int(g) for g in cfg["grid_shape"]),
                                  int(cfg["hidden"]), int(cfg["channels"]), obstacle_input(cfg))

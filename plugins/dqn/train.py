@@ -36,6 +36,7 @@ from modsyn.task import random_task
 
 from . import env
 from .features import KitArrays, masks
+from .reach import kit_tables
 
 
 @dataclass
@@ -75,6 +76,7 @@ class Config:
     max_modules: int = 48            # the largest catalogue the replay store holds
     embed: int = 64
     kinematics: bool = False         # universal network: the trunk also reads the chain's geometry (chain_summary)
+    reach: bool = False              # ... and what the arrangement reaches and can still add (reach.reach_inputs)
     hidden: int = 256
     channels: int = 16
     validation_count: int = 6
@@ -232,6 +234,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             if cfg.kinematics and not init_net.kinematics:
                 init_net = with_kinematics(init_net)
             cfg.kinematics = init_net.kinematics
+            if cfg.reach != init_net.reach:
+                raise ValueError(f"--init {cfg.init}: reach={str(init_net.reach).lower()} is the network's form")
             config_blob = network_config(cfg)
 
     def new_net():
@@ -241,7 +245,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         net.load_state_dict(init_net.state_dict())
     target_net.load_state_dict(net.state_dict())
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
-    buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles)
+    buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles, geometry=cfg.reach)
     pool = env.WorkcellPool(cfg.workcell_pool, encoding=cfg.obstacles) if cfg.workcell_share > 0 else None
     batches_alive = cfg.buffer_episodes // cfg.episodes_per_batch + 2
     store = env.KitStore(batches_alive * cfg.kits_per_batch, cfg.max_modules)
@@ -332,14 +336,17 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
         # 1. act: catalogues, one arrangement per random task, some of them random robots of a random joint count
         batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}") for k in range(cfg.kits_per_batch)]
-        slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules)) for ms in batch_sets]
+        batch_kits = [KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules) for ms in batch_sets]
+        slots = [store.add(kit) for kit in batch_kits]
         which = rng.integers(0, len(batch_sets), cfg.episodes_per_batch)
         kit_slots = np.array([slots[k] for k in which])
+        tables = np.stack([kit_tables(kit) for kit in batch_kits])[which] if cfg.reach else None
         workcells = cfg.workcell_share * scale
         if pool is not None:
             pool.refresh(rng, batch_sets, cfg.workcell_refresh)
         tasks = [env.episode_task(rng, n_obstacles, cfg, pool, workcells) for _ in range(cfg.episodes_per_batch)]
-        seqs = env.rollout(net, store.gather(kit_slots), tasks, cfg.n_max, temperature, rng, torch, cfg.obstacles)
+        seqs = env.rollout(net, store.gather(kit_slots), tasks, cfg.n_max, temperature, rng, torch, cfg.obstacles,
+                           tables)
         share = cfg.random_robots_start + frac * (cfg.random_robots_end - cfg.random_robots_start)
         for k in np.flatnonzero(rng.random(len(seqs)) < share):
             try:
@@ -358,15 +365,22 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         # 3. store; HER and FK augmentation add targets each robot provably reaches
         penalty = store.gather(kit_slots).penalty
         returns = []
-        for k, (seq, task) in enumerate(zip(seqs, tasks)):
+        episodes = []  # (episode of this batch, target task, terminal reward)
+        for k, task in enumerate(tasks):
             terminal = reach[k] if k in where else -1.0
-            buffer.add(kit_slots[k], seq, task, terminal)
-            returns.append(terminal - scale * penalty[k, list(seq)].sum())
+            episodes.append((k, task, terminal))
+            returns.append(terminal - scale * penalty[k, list(seqs[k])].sum())
         for k, (feasible, q) in zip(where, results):
             robot, ms = Robot(arrangements[k]), batch_sets[which[k]]
-            for g_task in env.hindsight_tasks(robot, tasks[k], feasible, q, rng, cfg, n_obstacles,
-                                              "torque" in ms.checks, pool, workcells):
-                buffer.add(kit_slots[k], seqs[k], g_task, 1.0)
+            episodes += [(k, g_task, 1.0) for g_task in env.hindsight_tasks(
+                robot, tasks[k], feasible, q, rng, cfg, n_obstacles, "torque" in ms.checks, pool, workcells)]
+        geometry = [None] * len(episodes)
+        if cfg.reach:
+            ks = np.array([k for k, _, _ in episodes])
+            geometry = env.episode_geometry(store.gather(kit_slots[ks]), tables[ks], [seqs[k] for k in ks],
+                                            [g.target_array[0] for _, g, _ in episodes], cfg.n_max)
+        for (k, task, terminal), g in zip(episodes, geometry):
+            buffer.add(kit_slots[k], seqs[k], task, terminal, g)
         stats["episodes"] += len(seqs)
         bar.update(len(seqs))
 
@@ -381,10 +395,11 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 last_step = t == L - 1
                 reward = -scale * kits.penalty[np.arange(len(e)), action] + np.where(last_step, buffer.reach[e], 0.0)
                 targets, grids = buffer.targets[e], buffer.grids[e]
-                q = env.make_batch(torch, kits, seq, t, targets, grids, cfg.n_max).q(net)
+                here, after = (buffer.geometry[e, t], buffer.geometry[e, t + 1]) if cfg.reach else (None, None)
+                q = env.make_batch(torch, kits, seq, t, targets, grids, cfg.n_max, here).q(net)
                 q_sa = q.gather(1, torch.from_numpy(action)[:, None]).squeeze(1)
                 with torch.no_grad():
-                    nxt = env.make_batch(torch, kits, seq, t + 1, targets, grids, cfg.n_max)
+                    nxt = env.make_batch(torch, kits, seq, t + 1, targets, grids, cfg.n_max, after)
                     mask = torch.from_numpy(np.ascontiguousarray(masks(kits, seq, t + 1)[:, :env.used_width(kits)]))
                     choice = masked(nxt.q(net), mask).argmax(1, keepdim=True)
                     bootstrap = nxt.q(target_net).gather(1, choice).squeeze(1)
