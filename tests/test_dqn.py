@@ -29,6 +29,7 @@ from modsyn_plugins.dqn import env
 from modsyn_plugins.dqn import train as dqn_train
 from modsyn_plugins.dqn.features import FEATURES, KitArrays, masks, module_features
 from modsyn_plugins.dqn.heuristic import WEIGHTS, DQNHeuristic, weights_path
+from modsyn_plugins.dqn.reach import kit_tables
 from modsyn_plugins.dqn.network import (build_network, build_universal, load_checkpoint, load_network,
                                         save_checkpoint, widen_to_overlap)
 
@@ -52,15 +53,19 @@ def random_prefix(ms, rng):
     return a
 
 
-def universal_heuristic(ms, seed=0):
+FORMS = {"plain": {}, "geometry": {"kinematics": True, "reach": True}}  # the universal network's input forms
+
+
+def universal_heuristic(ms, seed=0, form="plain"):
     torch.manual_seed(seed)
-    return DQNHeuristic.with_network(build_universal().eval(), UNIVERSAL_CONFIG)
+    config = dqn_train.network_config(dqn_train.Config(**FORMS[form]))
+    return DQNHeuristic.with_network(build_universal(**FORMS[form]).eval(), config)
 
 
 TASK = Task((Target([0.4, 0.2, 0.3], [0, 0, 1]), Target([-0.3, 0.5, 0.1], [1, 0, 0])))
 
 
-@pytest.mark.parametrize("kind", ["one-hot", "universal"])
+@pytest.mark.parametrize("kind", ["one-hot", "universal", "universal-geometry"])
 def test_masked_actions_are_never_choosable(hebi11, kind):
     rng = np.random.default_rng(0)
     torch.manual_seed(0)
@@ -68,7 +73,7 @@ def test_masked_actions_are_never_choosable(hebi11, kind):
         cfg = {"architecture": "one-hot", "modules": list(hebi11.names), "n_max": hebi11.n_max}
         h = DQNHeuristic.with_network(build_network(hebi11.n_max, len(hebi11)).eval(), cfg)
     else:
-        h = universal_heuristic(hebi11)
+        h = universal_heuristic(hebi11, form="geometry" if kind.endswith("geometry") else "plain")
     for _ in range(100):
         a = random_prefix(hebi11, rng)
         q = h.q_values(a, TASK)
@@ -117,14 +122,15 @@ def _permuted(ms, order, rename=False):
     return ModuleSet(ms.name + "-perm", modules, ms.n_max, checks=ms.checks)
 
 
+@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("set_name", ["hebi-11", "hebi-16-torque"])
-def test_universal_scores_are_invariant_to_permuting_and_renaming_modules(set_name):
+def test_universal_scores_are_invariant_to_permuting_and_renaming_modules(set_name, form):
     ms = registry().module_set(set_name)
     rng = np.random.default_rng(5)
     order = rng.permutation(len(ms))
     other = _permuted(ms, order, rename=True)
     position = {int(old): new for new, old in enumerate(order)}
-    h1, h2 = universal_heuristic(ms, seed=3), universal_heuristic(other, seed=3)
+    h1, h2 = universal_heuristic(ms, seed=3, form=form), universal_heuristic(other, seed=3, form=form)
     for _ in range(40):
         a = random_prefix(ms, rng)
         b = Arrangement(other, tuple(position[i] for i in a.indices))
@@ -154,19 +160,22 @@ def test_universal_network_takes_a_kit_of_unseen_kind_counts():
             assert np.all(np.isneginf(q[:, ~a.valid_next()])) and np.all(np.isfinite(q[:, a.valid_next()]))
 
 
-def test_rollouts_of_many_kits_build_valid_complete_robots():
+@pytest.mark.parametrize("form", FORMS)
+def test_rollouts_of_many_kits_build_valid_complete_robots(form):
     rng = np.random.default_rng(2)
     torch.manual_seed(2)
-    net = build_universal()
+    net = build_universal(**FORMS[form])
     cfg = dqn_train.Config(boxes_share=0.5)
     sets = [random_kit(rng, f"k{i}") for i in range(8)]
     store = env.KitStore(16, 48)
-    slots = [store.add(KitArrays.of(ms, 0.025, 0.1, 48)) for ms in sets]
+    kits = [KitArrays.of(ms, 0.025, 0.1, 48) for ms in sets]
+    slots = [store.add(kit) for kit in kits]
     which = rng.integers(0, len(sets), 48)
+    tables = np.stack([kit_tables(kit) for kit in kits])[which]
     tasks = [env.episode_task(rng, 10, cfg) for _ in which]
     for temperature in (1.0, 0.0):
         for k, seq in zip(which, env.rollout(net, store.gather([slots[k] for k in which]), tasks, 16, temperature,
-                                             rng, torch)):
+                                             rng, torch, tables=tables)):
             assert Arrangement(sets[k], seq).complete  # the constructor refuses any invalid connection
 
 
@@ -280,6 +289,32 @@ def test_resume_after_kill_reaches_the_same_episode_count_and_logs_each_batch_on
     net, record = load_network(out / "best.pt")
     assert record["config"]["architecture"] == "universal"
     assert record["config"]["curriculum_episodes"] == 20_000  # from scratch: the paper's curriculum
+
+
+def test_a_network_with_reach_inputs_trains_resumes_and_stores_each_states_geometry(tmp_path):
+    """reach=true: the replay keeps each stored state's reach inputs, a resumed run reads them back, and they are
+    the inputs `reach_inputs` gives that state (so the search later shows the network what it was trained on)."""
+    from modsyn_plugins.dqn.reach import reach_inputs
+    small = dict(episodes_per_batch=32, kits_per_batch=2, buffer_episodes=4000, validate_every=100000,
+                 validation_count=1, validation_evaluations=2, kinematics=True, reach=True)
+    out = tmp_path / "run"
+    dqn_train.train(None, out, episodes=64, progress=False, **small)
+    summary = dqn_train.train(None, out, episodes=128, resume=True, progress=False, **small)
+    assert summary["episodes"] == 128
+    net, record = load_network(out / "best.pt")
+    assert net.reach and net.kinematics and record["config"]["reach"]
+    with np.load(out / "buffer.npz") as d:
+        store = env.KitStore(len(d["kit_valid"]), d["kit_valid"].shape[1])
+        store.load(d)
+        for e in range(0, len(d["lengths"]), 17):
+            kit = store.gather([d["kits"][e]])
+            n = int(d["lengths"][e])
+            seqs = d["seqs"][e:e + 1].astype(np.int64)
+            kit1 = KitArrays(**{f: v[0] for f, v in kit.__dict__.items()})
+            for t in range(n + 1):
+                want = reach_inputs(env.sequence_features(kit, seqs, np.array([t]), 16), np.array([t]),
+                                    np.array([seqs[0, max(t - 1, 0)]]), d["targets"][e:e + 1], kit_tables(kit1))
+                np.testing.assert_allclose(d["geometry"][e, t], want[0], rtol=2e-3, atol=2e-3)  # stored as float16
 
 
 def test_resume_refuses_a_crafted_checkpoint(tmp_path):

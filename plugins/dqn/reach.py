@@ -38,7 +38,7 @@ def module_transforms(features: np.ndarray) -> np.ndarray:
     """... x 4 x 4 output transforms of modules from their feature vectors (translation, z and x axes)."""
     t, z, x = features[..., _K:_K + 3], features[..., _K + 3:_K + 6], features[..., _K + 6:_K + 9]
     T = np.zeros(features.shape[:-1] + (4, 4))
-    T[..., :3, 0], T[..., :3, 1], T[..., :3, 2], T[..., :3, 3] = x, np.cross(z, x), z, t
+    T[..., :3, 0], T[..., :3, 1], T[..., :3, 2], T[..., :3, 3] = x, _cross(z, x), z, t
     T[..., 3, 3] = 1.0
     return T
 
@@ -73,23 +73,25 @@ def chains_of(sequence: np.ndarray, lengths: np.ndarray):
     return fixed, lower, upper, joints
 
 
-def _rz(q):
-    c, s = np.cos(q), np.sin(q)
-    R = np.zeros(q.shape + (4, 4))
-    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1] = c, -s, s, c
-    R[..., 2, 2] = R[..., 3, 3] = 1.0
-    return R
-
-
 def _tip_and_axes(fixed, q):
     """Tip poses (B x 4 x 4) and each joint's frame (B x J x 4 x 4) at angles q (B x J)."""
     T = fixed[:, 0]
     frames = np.empty(q.shape + (4, 4))
-    R = _rz(q)
+    c, s = np.cos(q)[..., None], np.sin(q)[..., None]
     for j in range(q.shape[1]):
         frames[:, j] = T
-        T = T @ R[:, j] @ fixed[:, j + 1]
+        turned = T.copy()  # T Rz(q_j): the frame's x and y columns turn about its z
+        turned[:, :, 0] = c[:, j] * T[:, :, 0] + s[:, j] * T[:, :, 1]
+        turned[:, :, 1] = c[:, j] * T[:, :, 1] - s[:, j] * T[:, :, 0]
+        T = turned @ fixed[:, j + 1]
     return T, frames
+
+
+def _cross(a, b):
+    """np.cross over the last axis, without its axis bookkeeping (most of its time on these small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
 
 
 def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +111,7 @@ def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray]
             break
         residual = np.concatenate([p - p_t, AXIS_WEIGHT * (n - n_t)], 1)
         z, o = frames[:, :, :3, 2], frames[:, :, :3, 3]
-        jac = np.concatenate([np.cross(z, p[:, None] - o), AXIS_WEIGHT * np.cross(z, n[:, None])], 2)  # BS x J x 6
+        jac = np.concatenate([_cross(z, p[:, None] - o), AXIS_WEIGHT * _cross(z, n[:, None])], 2)  # BS x J x 6
         step = np.linalg.solve(np.swapaxes(jac, 1, 2) @ jac + eye, residual[..., None])[..., 0]  # J J^T y = r
         dq = -(jac @ step[..., None])[..., 0]
         q = np.clip(q + np.clip(dq, -MAX_STEP, MAX_STEP), lo, hi)

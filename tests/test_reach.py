@@ -1,0 +1,122 @@
+"""The universal network's reach inputs (`plugins/dqn/reach.py`) against independent truth: the chain's own FK,
+poses that FK says a robot reaches, the reach bound, and completions enumerated by brute force."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from modsyn import Arrangement, hebi
+from modsyn.arrangement import random_arrangement
+from modsyn.chain import Chain
+from modsyn.module import Joint, Module
+from modsyn.moduleset import ModuleSet
+from modsyn.synthetic import random_kit
+from modsyn_plugins.dqn import env, reach
+from modsyn_plugins.dqn.features import FEATURES, KitArrays, module_features
+
+
+def features_of(a: Arrangement, width: int = 16) -> np.ndarray:
+    f = np.zeros((1, width, FEATURES), dtype=np.float32)
+    if len(a):
+        f[0, :len(a)] = [module_features(m) for m in a.modules]
+    return f
+
+
+def robots(seed: int, count: int):
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < count:
+        ms = random_kit(rng, f"kit-{len(out)}")
+        try:
+            out.append(random_arrangement(ms, rng, n_joints=int(rng.integers(0, 7))))
+        except ValueError:  # this kit holds no robot of that many joints
+            continue
+    return rng, out
+
+
+def test_chains_from_features_have_the_chains_fk_and_limits():
+    rng, arms = robots(1, 30)
+    for a in arms:
+        ch = Chain.of(a)
+        fixed, lower, upper, joints = reach.chains_of(features_of(a), np.array([len(a)]))
+        assert joints[0] == ch.n_joints
+        np.testing.assert_allclose(lower[0], ch.lower, atol=1e-6)
+        np.testing.assert_allclose(upper[0], ch.upper, atol=1e-6)
+        q = rng.uniform(ch.lower, ch.upper)
+        tip, _ = reach._tip_and_axes(fixed, q[None])
+        np.testing.assert_allclose(tip[0], ch.fk(q), atol=1e-6)  # features are float32
+
+
+def test_relaxed_reach_finds_poses_the_robot_reaches_and_never_beats_the_reach_bound():
+    rng, arms = robots(3, 120)
+    solved = 0
+    for a in arms:
+        ch = Chain.of(a)
+        q = rng.uniform(ch.lower, ch.upper)
+        T = ch.fk(q)
+        far = T[:3, 3] + rng.normal(size=3) * 0.5
+        targets = np.array([np.r_[T[:3, 3], T[:3, 2]], np.r_[far, T[:3, 2]]])
+        f = np.repeat(features_of(a), 2, 0)
+        fixed, lower, upper, _ = reach.chains_of(f, np.full(2, len(a)))
+        pe, ae = reach.relaxed_reach(fixed, lower, upper, targets)
+        solved += pe[0] < 0.01 and ae[0] < 0.01
+        # no angles bring the tip closer than the sum of the offsets allows
+        assert pe[1] >= np.linalg.norm(far) - ch.reach - 1e-6
+        if ch.n_joints == 0:  # nothing moves: the error is the distance
+            assert pe[1] == pytest.approx(np.linalg.norm(far - T[:3, 3]), abs=1e-6)
+    assert solved >= 0.7 * len(arms)  # a local method from 4 starts: 79 % measured on these robots
+
+
+def _brute_force(ms: ModuleSet, prefix: Arrangement) -> tuple[float, float]:
+    """The largest offset sum and joint count that the modules of some completion of `prefix` append."""
+    offsets = [float(np.linalg.norm(m.transform.matrix[:3, 3])) for m in ms.modules]
+    best = [-np.inf, -np.inf]
+
+    def walk(a, offset, joints):
+        if a.complete:
+            best[0], best[1] = max(best[0], offset), max(best[1], joints)
+            return
+        for j in np.flatnonzero(a.valid_next()):
+            walk(a.append(int(j)), offset + offsets[j], joints + (ms.modules[j].joint is not None))
+    walk(prefix, 0.0, 0)
+    return (best[0], best[1]) if np.isfinite(best[0]) else (0.0, 0.0)
+
+
+def test_completion_tables_equal_a_brute_force_over_completions():
+    mods = [hebi.base("b0"), hebi.base("b1", (np.pi / 2, 0.0, 0.0))]
+    mods += [Module(f"a{i}", "actuator", (hebi.MOUNT, hebi.LINK_END), hebi.FLANGE, mass=0.5,
+                    joint=Joint(peak_torque=9.0)) for i in range(2)]
+    mods += [hebi.x5_link("l0", 0.12, 0.0), hebi.x5_link("l1", 0.3, np.pi / 2), hebi.tool()]
+    ms = ModuleSet("tiny", mods, n_max=6)
+    table = reach.kit_tables(KitArrays.of(ms, 0.0, 0.0))
+    states = {}  # (length, last) -> one prefix in that state: the tables depend on nothing else
+    layer = [Arrangement(ms)]
+    while layer:
+        for a in layer:
+            states.setdefault((len(a), a.indices[-1] if len(a) else 0), a)
+        layer = [a.append(int(j)) for a in layer if not a.complete for j in np.flatnonzero(a.valid_next())
+                 if (len(a) + 1, int(j)) not in states]
+    for key, a in states.items():
+        np.testing.assert_allclose(table[key], _brute_force(ms, a), atol=1e-6, err_msg=str(key))
+    assert len(states) > 10  # every (length, last) a prefix can be in: 15 for this kit
+
+
+def test_stored_geometry_is_the_geometry_of_each_state():
+    """What training stores per state (`episode_geometry`, one batched call) equals the inputs the search computes
+    for that state alone (`reach_inputs`), so the network is trained on what it is later shown."""
+    rng, arms = robots(5, 6)
+    kits = [KitArrays.of(a.module_set, 0.025, 0.1, 48) for a in arms]
+    stacked = KitArrays(**{f: np.stack([getattr(k, f) for k in kits]) for f in KitArrays.__dataclass_fields__})
+    tables = np.stack([reach.kit_tables(k) for k in kits])
+    targets = rng.uniform(-0.6, 0.6, (len(arms), 6))
+    targets[:, 3:] /= np.linalg.norm(targets[:, 3:], axis=1, keepdims=True)
+    rows = env.episode_geometry(stacked, tables, [a.indices for a in arms], targets, 16)
+    for a, k, t, got in zip(arms, kits, targets, rows):
+        assert len(got) == len(a) + 1
+        for n in range(len(a) + 1):
+            prefix = Arrangement(a.module_set, a.indices[:n])
+            want = reach.reach_inputs(features_of(prefix), np.array([n]), np.array([a.indices[n - 1] if n else 0]), t[None],
+                                      reach.kit_tables(k))
+            np.testing.assert_allclose(got[n], want[0], rtol=1e-5, atol=1e-5)
