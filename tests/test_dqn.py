@@ -207,6 +207,19 @@ def test_hindsight_and_fk_targets_are_really_reached(hebi11, workcells):
     assert reached / len(relabelled) >= 0.95, f"{reached}/{len(relabelled)}"
 
 
+def test_random_robots_have_exactly_the_joints_asked_for_or_are_refused():
+    rng = np.random.default_rng(4)
+    for i in range(20):
+        ms = random_kit(rng, f"k{i}")
+        most = int(kit_tables(KitArrays.of(ms, 0.0, 0.0))[0, 0, 1])
+        for n in range(1, most + 1):
+            seq = env.random_robot(ms, rng, n)
+            a = Arrangement(ms, seq)  # the constructor refuses any invalid connection
+            assert a.complete and int(ms.is_actuator[list(seq)].sum()) == n
+        with pytest.raises(ValueError, match="no complete arrangement"):
+            env.random_robot(ms, rng, most + 1)
+
+
 def test_hindsight_respects_torque_limits():
     ms = registry().module_set("hebi-16-torque")
     rng = np.random.default_rng(4)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from modsyn.arrangement import Arrangement, random_arrangement
+from modsyn.arrangement import Arrangement
 from modsyn.evaluation import EvaluatorStack
 from modsyn.files import atomic_write, json_text
 from modsyn.registry import registry
@@ -340,7 +340,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         slots = [store.add(kit) for kit in batch_kits]
         which = rng.integers(0, len(batch_sets), cfg.episodes_per_batch)
         kit_slots = np.array([slots[k] for k in which])
-        tables = np.stack([kit_tables(kit) for kit in batch_kits])[which] if cfg.reach else None
+        kit_table = np.stack([kit_tables(kit) for kit in batch_kits])
+        tables = kit_table[which] if cfg.reach else None
         workcells = cfg.workcell_share * scale
         if pool is not None:
             pool.refresh(rng, batch_sets, cfg.workcell_refresh)
@@ -349,10 +350,9 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                            tables)
         share = cfg.random_robots_start + frac * (cfg.random_robots_end - cfg.random_robots_start)
         for k in np.flatnonzero(rng.random(len(seqs)) < share):
-            try:
-                seqs[k] = random_arrangement(batch_sets[which[k]], rng, int(rng.integers(1, 8))).indices
-            except ValueError:  # the kit cannot hold that many joints: keep the policy's robot
-                pass
+            most = int(kit_table[which[k], 0, 0, 1])  # the most joints the kit's robots hold
+            if most >= 1:
+                seqs[k] = env.random_robot(batch_sets[which[k]], rng, int(rng.integers(1, min(7, most) + 1)))
 
         # 2. evaluate every finished robot at its target in one batched call
         arrangements = [Arrangement(batch_sets[which[k]], seq) for k, seq in enumerate(seqs)]
