@@ -8,6 +8,8 @@ gives the rule, and every question about "the completions of a node" is a recurs
 - `count(last, length)`: how many complete arrangements extend the node (itself included when complete);
 - `max_reach(last, length)`: the largest sum of module offsets a completion appends (-inf if none exists);
 - `max_joints(last, length)` / `max_joints_of(module_set)`: most actuators a completion appends / any robot holds;
+- `can_add_joints(last, length, k)`, `random_completion(rng, k)`: whether a completion appends exactly k actuators,
+  and a random one that does (one walk; random robots for training);
 - `frontier(last, length, w_joints, w_mass)`: the Pareto front of (offset appended, cost added) over completions,
   from which `least_cost(..., reach_needed)` reads the least cost a completion appending enough offset must add.
 
@@ -61,6 +63,7 @@ class Completions:
         self._count = lru_cache(maxsize=None)(self._count_uncached)
         self._reach = lru_cache(maxsize=None)(self._reach_uncached)
         self._joints = lru_cache(maxsize=None)(self._joints_uncached)
+        self._exact = lru_cache(maxsize=None)(self._exact_uncached)
         self._frontiers: dict = {}
 
     @classmethod
@@ -99,6 +102,37 @@ class Completions:
             return 0
         return max((int(self.ms.is_actuator[j]) + self._joints(int(j), length + 1)
                     for j in self.successors(last, length)), default=-math.inf)
+
+    def states(self):
+        """Every (last, length) some arrangement can be in ((None, 0): the empty one)."""
+        return self._next.keys()
+
+    def can_add_joints(self, last: int | None, length: int, joints: int) -> bool:
+        """Whether some completion of the node appends exactly `joints` actuators (0 for a complete node)."""
+        return self._exact(None if last is None else int(last), int(length), int(joints))
+
+    def _exact_uncached(self, last, length, joints):
+        if self._done(last):
+            return joints == 0
+        act = self.ms.is_actuator
+        return any(joints - int(act[j]) >= 0 and self._exact(int(j), length + 1, joints - int(act[j]))
+                   for j in self.successors(last, length))
+
+    def random_completion(self, rng, joints: int, prefix: tuple = ()) -> tuple[int, ...]:
+        """A complete arrangement (indices) extending `prefix` by exactly `joints` actuators, each module drawn
+        uniformly among those that keep such a completion possible: one walk, never a rejected one. ValueError if
+        there is none."""
+        seq, left = list(prefix), int(joints)
+        act = self.ms.is_actuator
+        while not (seq and self._done(seq[-1])):
+            last = seq[-1] if seq else None
+            fits = [int(j) for j in self.successors(last, len(seq))
+                    if left - int(act[j]) >= 0 and self.can_add_joints(int(j), len(seq) + 1, left - int(act[j]))]
+            if not fits:
+                raise ValueError(f"set {self.ms.name} has no complete arrangement with {joints} joints here")
+            seq.append(fits[int(rng.integers(len(fits)))])
+            left -= int(act[seq[-1]])
+        return tuple(seq)
 
     def frontier(self, last: int | None, length: int, w_joints: float, w_mass: float):
         """The completions of the node as the Pareto front of (offset they append, cost they add): two ascending

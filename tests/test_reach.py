@@ -90,7 +90,7 @@ def test_completion_tables_equal_a_brute_force_over_completions():
                     joint=Joint(peak_torque=9.0)) for i in range(2)]
     mods += [hebi.x5_link("l0", 0.12, 0.0), hebi.x5_link("l1", 0.3, np.pi / 2), hebi.tool()]
     ms = ModuleSet("tiny", mods, n_max=6)
-    table = reach.kit_tables(KitArrays.of(ms, 0.0, 0.0))
+    table = reach.completion_tables(ms)
     states = {}  # (length, last) -> one prefix in that state: the tables depend on nothing else
     layer = [Arrangement(ms)]
     while layer:
@@ -109,7 +109,7 @@ def test_stored_geometry_is_the_geometry_of_each_state():
     rng, arms = robots(5, 6)
     kits = [KitArrays.of(a.module_set, 0.025, 0.1, 48) for a in arms]
     stacked = KitArrays(**{f: np.stack([getattr(k, f) for k in kits]) for f in KitArrays.__dataclass_fields__})
-    tables = np.stack([reach.kit_tables(k) for k in kits])
+    tables = np.stack([reach.completion_tables(a.module_set, 48) for a in arms])
     targets = rng.uniform(-0.6, 0.6, (len(arms), 6))
     targets[:, 3:] /= np.linalg.norm(targets[:, 3:], axis=1, keepdims=True)
     rows = env.episode_geometry(stacked, tables, [a.indices for a in arms], targets, 16)
@@ -118,5 +118,20 @@ def test_stored_geometry_is_the_geometry_of_each_state():
         for n in range(len(a) + 1):
             prefix = Arrangement(a.module_set, a.indices[:n])
             want = reach.reach_inputs(features_of(prefix), np.array([n]), np.array([a.indices[n - 1] if n else 0]), t[None],
-                                      reach.kit_tables(k))
+                                      reach.completion_tables(a.module_set))
             np.testing.assert_allclose(got[n], want[0], rtol=1e-5, atol=1e-5)
+
+
+def test_random_completions_have_exactly_the_joints_asked_for_or_are_refused():
+    from modsyn.bounds import Completions
+    rng = np.random.default_rng(4)
+    for i in range(20):
+        ms = random_kit(rng, f"k{i}")
+        c = Completions.of(ms)
+        most = int(c.max_joints())
+        for n in range(1, most + 1):
+            seq = c.random_completion(rng, n)
+            a = Arrangement(ms, seq)  # the constructor refuses any invalid connection
+            assert a.complete and int(ms.is_actuator[list(seq)].sum()) == n
+        with pytest.raises(ValueError, match="no complete arrangement"):
+            c.random_completion(rng, most + 1)

@@ -12,7 +12,6 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from modsyn.moduleset import next_mask
 from modsyn.occupancy import encoding_of, share_encodings
 from modsyn.task import Box, Grid, Target, Task, random_task
 from modsyn.workcell import FAMILIES, generate_workcell
@@ -58,40 +57,6 @@ class KitStore:
         for k in self.arrays:
             self.arrays[k][...] = d[f"kit_{k}"]
         self.count = int(d["kit_count"])
-
-
-def random_robot(ms, rng, n_joints: int) -> tuple[int, ...]:
-    """A random complete arrangement of `ms` with exactly `n_joints` actuators, by one walk that only takes modules
-    from which such a completion exists (`modsyn.arrangement.random_arrangement` rejects whole walks instead, which
-    on random kits, whose links may follow links up to n_max, cost a third of training's time). ValueError if there
-    is none."""
-    M, n_max = len(ms), ms.n_max
-    everyone = np.arange(M)
-    act = ms.is_actuator.astype(np.int64)
-    # can[length, last, r]: some completion of an arrangement of `length` modules ending in `last` appends exactly r
-    # actuators (r = 0 for a complete one)
-    can = np.zeros((n_max + 1, M, n_joints + 1), dtype=bool)
-    can[:, ms.is_end_effector, 0] = True
-    step = {}
-    for length in range(n_max - 1, 0, -1):
-        nxt = next_mask(ms.follows[None].repeat(M, 0), ms.is_base[None].repeat(M, 0),
-                        ms.is_end_effector[None].repeat(M, 0), n_max, everyone, np.full(M, length))
-        step[length] = nxt
-        for r in range(n_joints + 1):
-            ok = np.zeros(M, dtype=bool)
-            for need in (0, 1):
-                if r - need >= 0:
-                    ok |= can[length + 1, :, r - need] & (act == need)
-            can[length, ~ms.is_end_effector, r] = (nxt & ok[None, :]).any(1)[~ms.is_end_effector]
-    seq, left = [], n_joints
-    while not seq or not ms.is_end_effector[seq[-1]]:
-        nxt = ms.is_base if not seq else step.get(len(seq), np.zeros((M, M), dtype=bool))[seq[-1]]
-        fits = nxt & (left - act >= 0) & can[len(seq) + 1, everyone, np.maximum(left - act, 0)]
-        if not fits.any():
-            raise ValueError(f"set {ms.name} has no complete arrangement with {n_joints} joints")
-        seq.append(int(rng.choice(np.flatnonzero(fits))))
-        left -= int(act[seq[-1]])
-    return tuple(seq)
 
 
 # -- scenes ---------------------------------------------------------------------------------------------------------

@@ -42,7 +42,7 @@ from modsyn.interfaces import Configurable, Option
 from modsyn.occupancy import encoding_of
 
 from .features import KitArrays, module_features
-from .reach import kit_tables, reach_inputs
+from .reach import completion_tables, reach_inputs
 from .network import _torch, load_network, masked
 
 WEIGHTS = Path(__file__).parent / "weights"
@@ -110,7 +110,7 @@ class LoadedNetwork:
             self.kit_valid = torch.from_numpy(kit.valid)[None]
             self.torque = torch.tensor([float(kit.torque)])
             self.module_features = np.array([module_features(m) for m in module_set.modules])
-            self.tables = kit_tables(kit) if getattr(net, "reach", False) else None
+            self.tables = completion_tables(module_set) if getattr(net, "reach", False) else None
         elif config["modules"] != list(module_set.names) or config["n_max"] != module_set.n_max:
             raise ValueError(f"network trained for modules {config['modules']} (n_max {config['n_max']}), not for "
                              f"set {module_set.name} {list(module_set.names)}")

@@ -3,7 +3,7 @@ any kit, which a network does not learn to compute across kits (BENCHMARKS.md, "
 ranked complete robots of unseen kits at AUC 0.72, a few steps of least squares at 0.89).
 
 - `completion_tables`: per (length, last module), the most offset and the most joints that a completion of the
-  arrangement can still append (a dynamic programming over the connection rule, `next_mask`);
+  arrangement can still append (`modsyn.bounds.Completions`);
 - `relaxed_reach`: how close the arrangement so far brings its end to a target's position and tool axis when its
   joints move within their limits: damped least squares from fixed starts; obstacles, torque and the tool still to
   come are ignored (the network learns what they add);
@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from modsyn.bounds import Completions
 from modsyn.module import KINDS
-from modsyn.moduleset import next_mask
 
 REACH = 6           # position error, axis error, offset a completion can add, their difference, joints: to add, so far
 LENGTHS = 17        # arrangement lengths 0..16 the tables hold (the universal network's n_max is 16)
@@ -121,43 +121,21 @@ def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray]
     return pe[np.arange(B), best], ae[np.arange(B), best]
 
 
-def completion_tables(offsets, is_actuator, follows, is_base, is_end_effector, valid, n_max: int) -> np.ndarray:
-    """LENGTHS x M x 2 for one catalogue: at [length, last], the largest offset sum and the most joints that the
-    modules a completion appends can add (0 for a complete arrangement or one no completion extends; the row of
-    length 0, whatever `last`, is the root's)."""
-    M = len(offsets)
-    table = np.zeros((LENGTHS + 1, M, 2))
-    alive = np.zeros((LENGTHS + 1, M), dtype=bool)
-    gain = np.stack([offsets, is_actuator.astype(float)], 1)
-    everyone = np.arange(M)
-    for length in range(min(n_max, LENGTHS), -1, -1):
-        done = is_end_effector & valid
-        if length == 0:
-            nxt = next_mask(follows[None], is_base[None], is_end_effector[None], n_max, [0], [0])[0:1] & valid
-        else:
-            nxt = next_mask(follows[None].repeat(M, 0), is_base[None].repeat(M, 0),
-                            is_end_effector[None].repeat(M, 0), n_max, everyone, np.full(M, length)) & valid
-        if length + 1 <= LENGTHS:
-            child_ok = nxt & (done | alive[length + 1])[None, :]
-            value = np.where(child_ok[..., None], gain[None] + table[length + 1][None], -np.inf).max(1)
-            reach = np.where(child_ok.any(1)[:, None], value, 0.0)
-            ok = child_ok.any(1)
-        else:
-            reach, ok = np.zeros((len(nxt), 2)), np.zeros(len(nxt), dtype=bool)
-        if length == 0:
-            table[0], alive[0] = reach[0], ok[0]
-        else:
-            complete = done
-            table[length] = np.where(complete[:, None], 0.0, reach)
-            alive[length] = ~complete & ok
-    return table[:LENGTHS].astype(np.float32)
-
-
-def kit_tables(kit) -> np.ndarray:
-    """`completion_tables` of one catalogue held as `features.KitArrays` (unbatched)."""
-    offsets = np.linalg.norm(kit.features[:, _K:_K + 3], axis=1)
-    return completion_tables(offsets, kit.features[:, _ACTUATOR] > 0.5, kit.follows, kit.is_base,
-                             kit.is_end_effector, kit.valid, int(kit.n_max))
+def completion_tables(module_set, size: int | None = None) -> np.ndarray:
+    """LENGTHS x size x 2 for one catalogue (`size` >= its module count; padding rows 0): at [length, last], the
+    largest offset sum and the most joints that the modules of a completion can append (`modsyn.bounds.Completions`,
+    the dynamic programming over the connection rule); 0 for a complete arrangement or one nothing completes; the
+    row of length 0, whatever `last`, is the root's."""
+    c = Completions.of(module_set)
+    table = np.zeros((LENGTHS, size or len(module_set), 2), dtype=np.float32)
+    for last, length in c.states():
+        left = (c.max_reach(last, length), c.max_joints(last, length))
+        left = left if np.isfinite(left[0]) else (0.0, 0.0)
+        if last is None:
+            table[0] = left
+        elif length < LENGTHS:
+            table[length, last] = left
+    return table
 
 
 def reach_inputs(sequence, lengths, last, targets, tables) -> np.ndarray:

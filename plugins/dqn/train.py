@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from modsyn.arrangement import Arrangement
+from modsyn.bounds import Completions
 from modsyn.evaluation import EvaluatorStack
 from modsyn.files import atomic_write, json_text
 from modsyn.registry import registry
@@ -36,7 +37,7 @@ from modsyn.task import random_task
 
 from . import env
 from .features import KitArrays, masks
-from .reach import kit_tables
+from .reach import completion_tables
 
 
 @dataclass
@@ -336,11 +337,10 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
         # 1. act: catalogues, one arrangement per random task, some of them random robots of a random joint count
         batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}") for k in range(cfg.kits_per_batch)]
-        batch_kits = [KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules) for ms in batch_sets]
-        slots = [store.add(kit) for kit in batch_kits]
+        slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules)) for ms in batch_sets]
         which = rng.integers(0, len(batch_sets), cfg.episodes_per_batch)
         kit_slots = np.array([slots[k] for k in which])
-        kit_table = np.stack([kit_tables(kit) for kit in batch_kits])
+        kit_table = np.stack([completion_tables(ms, cfg.max_modules) for ms in batch_sets])
         tables = kit_table[which] if cfg.reach else None
         workcells = cfg.workcell_share * scale
         if pool is not None:
@@ -352,7 +352,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         for k in np.flatnonzero(rng.random(len(seqs)) < share):
             most = int(kit_table[which[k], 0, 0, 1])  # the most joints the kit's robots hold
             if most >= 1:
-                seqs[k] = env.random_robot(batch_sets[which[k]], rng, int(rng.integers(1, min(7, most) + 1)))
+                seqs[k] = Completions.of(batch_sets[which[k]]).random_completion(rng, int(rng.integers(1, min(7, most) + 1)))
 
         # 2. evaluate every finished robot at its target in one batched call
         arrangements = [Arrangement(batch_sets[which[k]], seq) for k, seq in enumerate(seqs)]
