@@ -352,7 +352,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         for k in np.flatnonzero(rng.random(len(seqs)) < share):
             most = int(kit_table[which[k], 0, 0, 1])  # the most joints the kit's robots hold
             if most >= 1:
-                seqs[k] = Completions.of(batch_sets[which[k]]).random_completion(rng, int(rng.integers(1, min(7, most) + 1)))
+                joints = int(rng.integers(1, min(7, most) + 1))
+                seqs[k] = Completions.of(batch_sets[which[k]]).random_completion(rng, joints)
 
         # 2. evaluate every finished robot at its target in one batched call
         arrangements = [Arrangement(batch_sets[which[k]], seq) for k, seq in enumerate(seqs)]
