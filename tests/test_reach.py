@@ -117,7 +117,8 @@ def test_stored_geometry_is_the_geometry_of_each_state():
         assert len(got) == len(a) + 1
         for n in range(len(a) + 1):
             prefix = Arrangement(a.module_set, a.indices[:n])
-            want = reach.reach_inputs(features_of(prefix), np.array([n]), np.array([a.indices[n - 1] if n else 0]), t[None],
+            last = np.array([a.indices[n - 1] if n else 0])
+            want = reach.reach_inputs(features_of(prefix), np.array([n]), last, t[None],
                                       reach.completion_tables(a.module_set))
             np.testing.assert_allclose(got[n], want[0], rtol=1e-5, atol=1e-5)
 
