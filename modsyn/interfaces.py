@@ -249,9 +249,12 @@ class Prepares(Protocol):
 @runtime_checkable
 class AsksProbe(Protocol):
     """A heuristic that says whether best-first should first follow its best child from the root to one complete
-    robot (the searchers' `probe`, where not set): a property of how its estimates were measured to behave."""
+    robot (the searchers' `probe`, where not set), and whether every robot after it too (`dives`): properties of how
+    its estimates were measured to behave."""
 
     def wants_probe(self, module_set: "ModuleSet", task: "Task") -> bool: ...
+
+    def wants_dives(self, module_set: "ModuleSet", task: "Task") -> bool: ...
 
 
 @runtime_checkable

@@ -47,13 +47,15 @@ TOL = 1e-9
 IMPROVERS = ("neighbours", "frontier", "sweep")
 PROBE_HELP = ("first follow the heuristic's best child from the root to one complete robot, then best-first "
               "(default: as the heuristic asks, e.g. the network's file; else off, Algorithm 1)")
+DIVES_HELP = ("dives: probe, then let the best open node start the next probe, and so on, so that every robot "
+              "evaluated follows at most one path of expansions (default: as the heuristic asks; else off)")
 
 
 class Frontier:
     """The heuristic-ordered open set, with the bound of every open node kept beside it (lazily deleted)."""
 
-    def __init__(self, ctx, pruner: Pruner, prune: bool, counts: dict, probe: bool = False):
-        self.ctx, self.pruner, self.prune, self.counts = ctx, pruner, prune, counts
+    def __init__(self, ctx, pruner: Pruner, prune: bool, counts: dict, probe: bool = False, dives: bool = False):
+        self.ctx, self.pruner, self.prune, self.counts, self.dives = ctx, pruner, prune, counts, dives
         self.order = itertools.count()  # ties pop first-in first-out, so equal h values keep a deterministic order
         root = Arrangement(ctx.module_set)
         self.heap = [(0.0, next(self.order), root, pruner.root_bound())]
@@ -83,6 +85,13 @@ class Frontier:
             (_, order, node, bound), self.next = self.next, None
         else:
             _, order, node, bound = heapq.heappop(self.heap)
+        try:
+            return self._step(probing, order, node, bound)
+        finally:
+            if self.dives and probing and self.next is None and self.heap:  # the dive ended: the best open node
+                self.next = heapq.heappop(self.heap)                          # starts the next one
+
+    def _step(self, probing, order, node, bound):
         if self.prune and bound >= self.incumbent() - TOL:
             self.counts["incumbent"] += 1
             self.closed.add(order)
@@ -202,11 +211,13 @@ class BestFirst(Configurable):
     description = "best-first search over the module tree (Algorithm 1), guided by a heuristic plugin"
     options = {"bound": Option(False, bool, "bounded best-first: drop nodes that fail a necessary check or cannot "
                                             "beat the incumbent's cost"),
-               "probe": Option(None, bool, PROBE_HELP)}
+               "probe": Option(None, bool, PROBE_HELP),
+               "dives": Option(None, bool, DIVES_HELP)}
 
-    def __init__(self, registry=None, *, bound, probe):
+    def __init__(self, registry=None, *, bound, probe, dives):
         self.bound = bound
         self.probe = probe
+        self.dives = dives
 
     def _setup(self, ctx):
         if ctx.heuristic is None:
@@ -218,14 +229,20 @@ class BestFirst(Configurable):
             ctx.stats["pruned_nodes"] = counts  # the same dict, so the counts stay current while the search runs
         return pruner, counts
 
-    def _probe(self, ctx) -> bool:
-        if self.probe is not None:
-            return self.probe
-        return isinstance(ctx.heuristic, AsksProbe) and bool(ctx.heuristic.wants_probe(ctx.module_set, ctx.task))
+    def _asks(self, ctx, what: str) -> bool:
+        """probe / dives: the option where set, else what the heuristic asks for (`AsksProbe`), else off."""
+        if getattr(self, what) is not None:
+            return getattr(self, what)
+        return isinstance(ctx.heuristic, AsksProbe) and bool(getattr(ctx.heuristic, f"wants_{what}")(ctx.module_set,
+                                                                                                   ctx.task))
+
+    def _frontier(self, ctx, pruner, prune, counts) -> "Frontier":
+        dives = self._asks(ctx, "dives")
+        return Frontier(ctx, pruner, prune, counts, dives or self._asks(ctx, "probe"), dives)
 
     def run(self, ctx):
         pruner, counts = self._setup(ctx)
-        frontier = Frontier(ctx, pruner, self.bound, counts, self._probe(ctx))
+        frontier = self._frontier(ctx, pruner, self.bound, counts)
         while frontier:
             ctx.lower_bound = frontier.lower_bound()
             ev = frontier.step()
@@ -249,10 +266,11 @@ class Anytime(BestFirst):
                               at_least(1)),
         "prove": Option(False, bool, "add the sweep, with at least 4 evaluations per turn, to close the gap sooner"),
         "probe": Option(None, bool, PROBE_HELP),
+        "dives": Option(None, bool, DIVES_HELP),
     }
 
-    def __init__(self, registry=None, *, improve, restart, frontier_share, sweep_share, prove, probe):
-        super().__init__(registry, bound=True, probe=probe)
+    def __init__(self, registry=None, *, improve, restart, frontier_share, sweep_share, prove, probe, dives):
+        super().__init__(registry, bound=True, probe=probe, dives=dives)
         parts = [p.strip() for p in improve.split(",") if p.strip()] + (["sweep"] if prove else [])
         self.improve = tuple(p for p in IMPROVERS if p in parts)
         self.restart = restart
@@ -263,7 +281,7 @@ class Anytime(BestFirst):
     def run(self, ctx):
         pruner, counts = self._setup(ctx)
         # one list so that a restarted open set replaces the old one everywhere
-        frontier = [Frontier(ctx, pruner, True, counts, self._probe(ctx))]
+        frontier = [self._frontier(ctx, pruner, True, counts)]
         sweep = Sweep(ctx, pruner) if "sweep" in self.improve else None
         ctx.stats["neighbourhoods"] = 0
         ctx.stats["restarts"] = 0
@@ -301,7 +319,8 @@ class Anytime(BestFirst):
                     queue = rank(ctx, neighbours(centre.arrangement, pruner, ctx, 1))[::-1]  # best last
                     ctx.stats["neighbourhoods"] += 1
                 if self.restart and "frontier" in self.improve:
-                    frontier[0] = Frontier(ctx, pruner, True, counts)
+                    dives = self._asks(ctx, "dives")  # dives order every open set; the probe is the first one's
+                    frontier[0] = Frontier(ctx, pruner, True, counts, dives, dives)
                     ctx.stats["restarts"] += 1
             while queue and (queue[-1] in ctx.cache or ctx.task.cost(queue[-1]) >= c_star - TOL):
                 queue.pop()

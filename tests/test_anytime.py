@@ -38,6 +38,7 @@ def searchers():
     reg = registry()
     return [("best-first", {}, "none"), ("best-first", {"bound": True}, "ha-nlp"), ("anytime", {}, "ha-nlp"),
             ("best-first", {"bound": True, "probe": True}, "ha-nlp"), ("anytime", {"probe": True}, "none"),
+            ("best-first", {"bound": True, "dives": True}, "ha-nlp"),
             ("anytime", {"improve": "neighbours,frontier,sweep", "restart": True}, "none"), ("exhaustive", {}, None),
             ("genetic", {"population": 8}, None)], reg
 
@@ -115,7 +116,8 @@ def test_the_bound_is_certified_at_every_budget(name):
 def test_anytime_exhausts_a_small_task_with_gap_zero(name):
     ms, task, optimum, evaluations = st.small_task(name)
     for heuristic, opts in (("none", {}), ("ha-nlp", {}), ("ha-nlp", {"improve": "neighbours,frontier,sweep"}),
-                            ("none", {"prove": True}), ("ha-nlp", {"probe": True})):
+                            ("none", {"prove": True}), ("ha-nlp", {"probe": True}), ("ha-nlp", {"dives": True}),
+                            ("none", {"dives": True, "restart": True})):
         searcher = registry().searcher("anytime", **opts)
         result, _ = run(name, searcher, heuristic, Budget(evaluations=len(evaluations)))
         assert result.best.cost == pytest.approx(optimum, abs=1e-12)
@@ -123,6 +125,46 @@ def test_anytime_exhausts_a_small_task_with_gap_zero(name):
         assert result.gap == 0.0 and result.lower_bound == pytest.approx(optimum, abs=1e-12)
         assert result.proven is not None and result.proven[1] == result.evaluations
         assert result.summary()["gap"] == 0.0
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_dives_evaluate_every_robot_once_and_each_after_at_most_a_path_of_expansions(name):
+    """best-first with dives, unbounded, exhausts a small task: every complete arrangement evaluated exactly once
+    (none lost, none twice), each after no more expansions than a path from the root holds."""
+    ms, task, _, _ = st.small_task(name)
+    every = st.enumerate_complete(ms)
+    reg = registry()
+    expansions, per_evaluation = [0], []
+
+    class Counting:  # the `none` heuristic, counting the expansions it scores
+        def __init__(self):
+            self.inner = reg.heuristic("none")
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+        def score(self, parent, children, task):
+            expansions[0] += 1
+            return self.inner.score(parent, children, task)
+
+    class Stack:  # the task's evaluator stack, noting the expansions since the last evaluation
+        def __init__(self, inner):
+            self.inner = inner
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+        def evaluate(self, *args, **kwargs):
+            per_evaluation.append(expansions[0])
+            expansions[0] = 0
+            return self.inner.evaluate(*args, **kwargs)
+
+    _, _, evaluators = st.small_task_setup(name)
+    result = search(task, ms, reg.searcher("best-first", dives=True), Stack(st.stack_for(evaluators)), Counting(),
+                    Budget(evaluations=10 * len(every)))
+    assert result.stopped_by == "exhausted"
+    assert result.evaluations == len(every) == len(per_evaluation)
+    assert max(per_evaluation) <= ms.n_max
 
 
 def test_prove_budget_stops_at_gap_zero():

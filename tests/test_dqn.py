@@ -548,3 +548,53 @@ def test_a_probe_first_evaluates_the_heuristics_greedy_path_and_a_network_file_c
     (tmp_path / "w.json").write_text(json.dumps(record))
     with pytest.raises(ValueError, match=r"w\.pt: probe 'yes'"):
         DQNHeuristic(weights=str(tmp_path / "w.pt")).wants_probe(hebi11, task)
+
+
+def test_dives_start_each_probe_from_the_best_open_node_and_a_network_file_can_ask_for_them(hebi11, tmp_path):
+    """With `dives`, the robots best-first evaluates are the greedy descents (worked out here from the heuristic's
+    own scores): the first from the root, the next from the best node left open by the first (siblings of its path,
+    first of equals as the heap orders them), and so on. A network's file may ask for dives; an option overrides it;
+    a bad value is refused."""
+    import shutil
+    from modsyn.bounds import Pruner
+    task = random_task(np.random.default_rng(12), 6, 4)
+    stack = EvaluatorStack([registry().evaluator("casadi-ik")])
+    heuristic = DQNHeuristic(weights="hebi-11")
+    pruner = Pruner(task, hebi11, stack.names)
+    open_nodes = []  # (h, push order, node), as the heap holds them
+
+    def descend(node):
+        while not node.complete:
+            kids = [c for c, *_ in pruner.expand(node)]
+            h = heuristic.score(node, kids, task)
+            best = int(np.argmax(h))  # the first of equals
+            open_nodes.extend((float(v), len(open_nodes), k) for i, (v, k) in enumerate(zip(h, kids)) if i != best)
+            node = kids[best]
+        return node
+
+    expected = [descend(Arrangement(hebi11))]
+    for _ in range(3):
+        start = min(open_nodes, key=lambda e: (-e[0], e[1]))
+        open_nodes.remove(start)
+        expected.append(descend(start[2]))
+
+    def evaluated(h, **options):
+        seen = {}
+        search(task, hebi11, registry().searcher("best-first", **options), stack, h, Budget(evaluations=4),
+               on_progress=lambda ctx: seen.setdefault("ctx", ctx))
+        return list(seen["ctx"].cache)
+
+    assert evaluated(heuristic, dives=True) == expected
+    assert evaluated(heuristic) == evaluated(heuristic, dives=False) != expected  # hebi-11's file asks for none
+    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
+    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
+    record["dives"] = True
+    (tmp_path / "w.json").write_text(json.dumps(record))
+    asks = DQNHeuristic(weights=str(tmp_path / "w.pt"))
+    assert asks.wants_dives(hebi11, task) and not heuristic.wants_dives(hebi11, task)
+    assert evaluated(asks) == expected
+    assert evaluated(asks, dives=False) == evaluated(heuristic)
+    record["dives"] = 1
+    (tmp_path / "w.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"w\.pt: dives 1"):
+        DQNHeuristic(weights=str(tmp_path / "w.pt")).wants_dives(hebi11, task)

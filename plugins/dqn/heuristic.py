@@ -20,7 +20,9 @@ targets (hebi-16-torque in workcells, docs/workcells.md) the worst target is the
 records the rule it was validated with (`combine` in its configuration; `sum` where none is named), its default.
 
 A network's file may also ask best-first to probe first (`probe`, `wants_probe`): where its estimates fall as an
-arm grows, plain best-first keeps going back to shallower nodes (docs/workcells.md).
+arm grows, plain best-first keeps going back to shallower nodes (docs/workcells.md); or to dive (`dives`,
+`wants_dives`: every robot evaluated after one path of expansions), where plain best-first on kits a network never
+saw expands for seconds between evaluations (docs/any-kit.md).
 
 Which network: the catalogue's own shipped weights where they exist (trained for exactly its modules), else the
 shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16
@@ -88,11 +90,12 @@ def _resolve(weights) -> Path:
 class LoadedNetwork:
     """A network with what it needs to score one catalogue: its input form, and the catalogue as arrays."""
 
-    def __init__(self, net, config: dict, module_set, probe=False):
+    def __init__(self, net, config: dict, module_set, probe=False, dives=False):
         self.net, self.config, self.module_set = net, config, module_set
-        if not isinstance(probe, bool):  # a checkpoint file's field, so refused by name
-            raise ValueError(f"probe {probe!r} is not true or false")
-        self.probe = probe
+        for name, value in (("probe", probe), ("dives", dives)):
+            if not isinstance(value, bool):  # a checkpoint file's field, so refused by name
+                raise ValueError(f"{name} {value!r} is not true or false")
+        self.probe, self.dives = probe, dives
         self._task = None  # (task, parameter versions, targets, grid features, frozen head) of the last task scored
         params = list(net.parameters())
         self._first, self._last = params[0], params[-1]
@@ -227,7 +230,8 @@ class DQNHeuristic(Configurable):
             path = self.weights_for(module_set, task)
             net, record = load_network(path)
             try:
-                self._nets[key] = LoadedNetwork(net, record["config"], module_set, record.get("probe", False))
+                self._nets[key] = LoadedNetwork(net, record["config"], module_set, record.get("probe", False),
+                                                record.get("dives", False))
             except ValueError as e:
                 raise ValueError(f"{path}: {e}") from None
         return self._nets[key]
@@ -241,6 +245,10 @@ class DQNHeuristic(Configurable):
     def wants_probe(self, module_set, task) -> bool:
         """`AsksProbe`: what the network's file says (`probe`; off where it says nothing)."""
         return self.network(module_set, task).probe
+
+    def wants_dives(self, module_set, task) -> bool:
+        """`AsksProbe`: what the network's file says (`dives`; off where it says nothing)."""
+        return self.network(module_set, task).dives
 
     def score(self, parent, children, task) -> np.ndarray:
         loaded = self.network(parent.module_set, task)
