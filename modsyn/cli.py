@@ -350,8 +350,8 @@ def evaluate(task_file, set_name, arrangement_text, evaluators, options, out, ov
 def default_method(reg, module_set, searcher: str | None, heuristic: str | None) -> tuple[str, str | None]:
     """(searcher, heuristic) for what the user left out. Where a learned network ships for the catalogue
     (`CatalogueSpecific.available_for`): the anytime search guided by it. Elsewhere, with neither named: the genetic
-    algorithm, the one method the benchmark shows finding robots on kits no network was trained for (BENCHMARKS.md,
-    "Any kit"); a searcher that needs a heuristic then gets the NLP heuristic of Ha et al."""
+    algorithm, the method the benchmark shows finding robots on the most sets of kits no network was trained for
+    (BENCHMARKS.md, "Any kit"); a searcher that needs a heuristic then gets the NLP heuristic of Ha et al."""
     from .interfaces import CatalogueSpecific
     learned = False
     if "dqn" in reg.names("heuristics"):

@@ -433,19 +433,23 @@ def test_a_task_gets_its_catalogues_network_for_its_kind_of_scene(hebi11):
 
 
 def test_shipped_universal_network_repeats_its_recorded_validation():
-    """The shipped universal weights are the checkpoint their record says: graph search with them on the recorded
-    validation kits and sets (regenerated from the recorded seed) solves at least the recorded number of sets. The
-    record was made under a time limit as well; an evaluation budget alone can only find more."""
+    """The shipped universal weights are the checkpoint their record says: the search `modsyn search --heuristic dqn`
+    runs with them (best-first, dives as the file asks) on the recorded validation kits and sets (regenerated from the
+    recorded seed), with the recorded evaluation budget and no time limit, solves at least the recorded sets."""
     reg = registry()
     record = json.loads(weights_path("universal").with_suffix(".json").read_text())
-    cfg, best = record["config"], record["best_validation"]
+    cfg, recorded = record["config"], record["validation_dives"]
+    assert record["dives"] is True
     tasks = dqn_train.validation_set(cfg["validation_seed"], cfg["validation_count"], cfg["validation_targets"],
                                      cfg["max_obstacles"])
     kits = dqn_train.validation_kits(cfg["validation_seed"], len(tasks))
-    found, _, _ = dqn_train.validate(DQNHeuristic(weights="universal"), list(zip(kits, tasks)),
-                                     lambda ms: dqn_train.evaluator_stack(reg, cfg["seed"], "torque" in ms.checks),
-                                     cfg["validation_evaluations"], None)
-    assert found >= best["found"] > 0
+    h = DQNHeuristic(weights="universal")
+    found = 0
+    for ms, task in zip(kits, tasks):
+        stack = dqn_train.evaluator_stack(reg, cfg["seed"], "torque" in ms.checks)
+        result = search(task, ms, reg.searcher("best-first"), stack, h, Budget(None, recorded["evaluations"], True))
+        found += result.first_feasible is not None
+    assert found >= sum(r["found"] for r in recorded["sets"]) > 0
 
 
 @pytest.mark.parametrize("set_name", [s for s in SHIPPED if s != "universal"])
