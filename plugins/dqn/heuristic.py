@@ -96,7 +96,9 @@ class LoadedNetwork:
             if not isinstance(value, bool):  # a checkpoint file's field, so refused by name
                 raise ValueError(f"{name} {value!r} is not true or false")
         self.probe, self.dives = probe, dives
-        self._task = None  # (task, parameter versions, targets, grid features, frozen head) of the last task scored
+        # (task, parameter versions, targets, grid features, frozen head, targets in the base frame as numpy) of the
+        # last task scored
+        self._task = None
         params = list(net.parameters())
         self._first, self._last = params[0], params[-1]
         self.combine = config.get("combine", "sum")
