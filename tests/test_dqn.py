@@ -602,3 +602,25 @@ def test_dives_start_each_probe_from_the_best_open_node_and_a_network_file_can_a
     (tmp_path / "w.json").write_text(json.dumps(record))
     with pytest.raises(ValueError, match=r"w\.pt: dives 1"):
         DQNHeuristic(weights=str(tmp_path / "w.pt")).wants_dives(hebi11, task)
+
+
+def test_validation_compares_checkpoints_under_the_search_it_names(hebi11, tmp_path):
+    """`validate` runs Algorithm 1, or best-first with dives when told (`validation_dives`), whatever the network's
+    file asks for: every checkpoint of a run is compared under the same search."""
+    import shutil
+    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
+    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
+    record["dives"] = True
+    (tmp_path / "w.json").write_text(json.dumps(record))
+    h = DQNHeuristic(weights=str(tmp_path / "w.pt"))  # asks for dives
+    reg = registry()
+    pairs = [(hebi11, random_task(np.random.default_rng(30 + i), 8, 6)) for i in range(3)]
+
+    def stack(ms):
+        return dqn_train.evaluator_stack(reg, 0, False)
+    for dives in (False, True):
+        found, evaluations, _ = dqn_train.validate(h, pairs, stack, 6, None, dives)
+        runs = [search(t, ms, reg.searcher("best-first", probe=False, dives=dives), stack(ms), h, Budget(None, 6))
+                for ms, t in pairs]
+        firsts = [r.first_feasible.evaluations for r in runs if r.first_feasible]
+        assert found == len(firsts) and evaluations == (np.mean(firsts) if firsts else math.inf)

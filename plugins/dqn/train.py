@@ -86,6 +86,7 @@ class Config:
     validation_evaluations: int = 20  # budget of each validation search: evaluations ...
     validation_seconds: float = 10.0  # ... and time (a poor network may expand many nodes between evaluations)
     validation_workcells: int = 0     # workcell validation sets per family, beside the protocol's
+    validation_dives: bool = False    # validate with dives (the universal network's search) instead of Algorithm 1
     combine: str = "sum"              # how validation's search combines the targets' Q-values (heuristic option
                                       # `combine`); the network's file keeps it as its search default
     validate_every: int = 10_000      # episodes
@@ -149,13 +150,14 @@ def evaluator_stack(reg, seed: int, torque: bool) -> EvaluatorStack:
     return EvaluatorStack([reg.evaluator("casadi-ik", seed=seed)] + ([reg.evaluator("torque")] if torque else []))
 
 
-def validate(heuristic, pairs, stack_factory, evaluations: int, seconds: float | None):
-    """The graph search on (catalogue, task) pairs: (sets solved, mean evaluations to first, mean seconds). Always
-    Algorithm 1, without the probe a network's file may ask for later: checkpoints are compared under one search."""
+def validate(heuristic, pairs, stack_factory, evaluations: int, seconds: float | None, dives: bool = False):
+    """The graph search on (catalogue, task) pairs: (sets solved, mean evaluations to first, mean seconds). Algorithm
+    1, or with `dives` best-first with dives, whatever a network's file asks for later: checkpoints are compared
+    under one search."""
     found, evals, secs = 0, [], []
     for ms, task in pairs:
-        res = search(task, ms, registry().searcher("best-first", probe=False), stack_factory(ms), heuristic,
-                     Budget(seconds, evaluations))
+        res = search(task, ms, registry().searcher("best-first", probe=False, dives=dives), stack_factory(ms),
+                     heuristic, Budget(seconds, evaluations))
         if res.first_feasible:
             found += 1
             evals.append(res.first_feasible.evaluations)
@@ -294,7 +296,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         net.eval()
         found, ev, sec = validate(heuristic, validation_pairs,
                                   lambda ms: evaluator_stack(reg, cfg.seed, "torque" in ms.checks),
-                                  cfg.validation_evaluations, cfg.validation_seconds)
+                                  cfg.validation_evaluations, cfg.validation_seconds, cfg.validation_dives)
         net.train()
         # none found: null in the record (JSON has no infinity)
         record = {"episodes": stats["episodes"], "found": found, "of": len(validation_pairs),
