@@ -482,10 +482,21 @@ def test_shipped_network_repeats_its_recorded_validation(set_name):
     assert evaluations == pytest.approx(best["evaluations_to_first"], abs=1e-9)
 
 
+def hebi11_weights(tmp_path, config=None, **fields) -> str:
+    """hebi-11's shipped weights as tmp_path/w.pt, their record with `fields` set and `config` merged into its
+    configuration: a network file asking for something, or holding a bad value."""
+    import shutil
+    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
+    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
+    record["config"].update(config or {})
+    record.update(fields)
+    (tmp_path / "w.json").write_text(json.dumps(record))
+    return str(tmp_path / "w.pt")
+
+
 def test_targets_combine_by_sum_or_by_the_worst_and_a_network_keeps_its_own(hebi11, tmp_path):
     """score = sum over targets of Q (eq. 11), or N times the worst target's Q (`combine=min`), minus N * cost paid;
     a network whose file records `combine` is searched that way unless the option says otherwise."""
-    import shutil
     task = random_task(np.random.default_rng(3), 4, 5)
     parent = Arrangement.from_names(hebi11, ["base-up", "X5-9", "link-0.25"])
     children = parent.children()
@@ -497,20 +508,16 @@ def test_targets_combine_by_sum_or_by_the_worst_and_a_network_keeps_its_own(hebi
         np.testing.assert_allclose(got, expect[last] - paid, rtol=1e-6)
     assert not np.allclose(q.sum(axis=0)[last], len(q) * q.min(axis=0)[last])  # the two really differ here
     # the same weights with `combine: min` recorded
-    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
-    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
-    record["config"]["combine"] = "min"
-    (tmp_path / "w.json").write_text(json.dumps(record))
-    recorded = DQNHeuristic(weights=str(tmp_path / "w.pt")).score(parent, children, task)
+    w = hebi11_weights(tmp_path, config={"combine": "min"})
+    recorded = DQNHeuristic(weights=w).score(parent, children, task)
     np.testing.assert_allclose(recorded, (len(q) * q.min(axis=0))[last] - paid, rtol=1e-6)
-    overridden = DQNHeuristic(weights=str(tmp_path / "w.pt"), combine="sum").score(parent, children, task)
+    overridden = DQNHeuristic(weights=w, combine="sum").score(parent, children, task)
     np.testing.assert_allclose(overridden, q.sum(axis=0)[last] - paid, rtol=1e-6)
     with pytest.raises(OptionError, match="combine"):
         registry().heuristic("dqn", combine="mean")
-    record["config"]["combine"] = "mean"  # a checkpoint's record is data: refused, naming the file and the field
-    (tmp_path / "w.json").write_text(json.dumps(record))
+    w = hebi11_weights(tmp_path, config={"combine": "mean"})  # a record is data: refused, naming file and field
     with pytest.raises(ValueError, match=r"w\.pt: combine 'mean'"):
-        DQNHeuristic(weights=str(tmp_path / "w.pt")).score(parent, children, task)
+        DQNHeuristic(weights=w).score(parent, children, task)
     with pytest.raises(ValueError, match="combine"):
         dqn_train.train(hebi11, tmp_path / "run", episodes=1, progress=False, combine="mean")
 
@@ -519,7 +526,6 @@ def test_a_probe_first_evaluates_the_heuristics_greedy_path_and_a_network_file_c
     """With `probe`, best-first's first robot is the one reached from the root by always taking the child the
     heuristic scores highest (worked out here from the heuristic's own scores); without it, Algorithm 1's heap order.
     A network's file may ask for the probe (`probe: true`), an explicit option overrides it, a bad value is refused."""
-    import shutil
     from modsyn.bounds import Pruner
     task = random_task(np.random.default_rng(11), 6, 4)
     stack = EvaluatorStack([registry().evaluator("casadi-ik")])
@@ -540,18 +546,12 @@ def test_a_probe_first_evaluates_the_heuristics_greedy_path_and_a_network_file_c
     assert first_evaluated(heuristic, probe=True) == node
     assert first_evaluated(heuristic, probe=False) != node  # on this task Algorithm 1 evaluates another robot first
     assert first_evaluated(heuristic) == first_evaluated(heuristic, probe=False)  # hebi-11's file asks for none
-    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
-    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
-    record["probe"] = True
-    (tmp_path / "w.json").write_text(json.dumps(record))
-    asks = DQNHeuristic(weights=str(tmp_path / "w.pt"))
+    asks = DQNHeuristic(weights=hebi11_weights(tmp_path, probe=True))
     assert asks.wants_probe(hebi11, task) and not heuristic.wants_probe(hebi11, task)
     assert first_evaluated(asks) == node
     assert first_evaluated(asks, probe=False) == first_evaluated(heuristic, probe=False)
-    record["probe"] = "yes"
-    (tmp_path / "w.json").write_text(json.dumps(record))
     with pytest.raises(ValueError, match=r"w\.pt: probe 'yes'"):
-        DQNHeuristic(weights=str(tmp_path / "w.pt")).wants_probe(hebi11, task)
+        DQNHeuristic(weights=hebi11_weights(tmp_path, probe="yes")).wants_probe(hebi11, task)
 
 
 def test_dives_start_each_probe_from_the_best_open_node_and_a_network_file_can_ask_for_them(hebi11, tmp_path):
@@ -559,7 +559,6 @@ def test_dives_start_each_probe_from_the_best_open_node_and_a_network_file_can_a
     own scores): the first from the root, the next from the best node left open by the first (siblings of its path,
     first of equals as the heap orders them), and so on. A network's file may ask for dives; an option overrides it;
     a bad value is refused."""
-    import shutil
     from modsyn.bounds import Pruner
     task = random_task(np.random.default_rng(12), 6, 4)
     stack = EvaluatorStack([registry().evaluator("casadi-ik")])
@@ -590,29 +589,18 @@ def test_dives_start_each_probe_from_the_best_open_node_and_a_network_file_can_a
 
     assert evaluated(heuristic, dives=True) == expected
     assert evaluated(heuristic) == evaluated(heuristic, dives=False) != expected  # hebi-11's file asks for none
-    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
-    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
-    record["dives"] = True
-    (tmp_path / "w.json").write_text(json.dumps(record))
-    asks = DQNHeuristic(weights=str(tmp_path / "w.pt"))
+    asks = DQNHeuristic(weights=hebi11_weights(tmp_path, dives=True))
     assert asks.wants_dives(hebi11, task) and not heuristic.wants_dives(hebi11, task)
     assert evaluated(asks) == expected
     assert evaluated(asks, dives=False) == evaluated(heuristic)
-    record["dives"] = 1
-    (tmp_path / "w.json").write_text(json.dumps(record))
     with pytest.raises(ValueError, match=r"w\.pt: dives 1"):
-        DQNHeuristic(weights=str(tmp_path / "w.pt")).wants_dives(hebi11, task)
+        DQNHeuristic(weights=hebi11_weights(tmp_path, dives=1)).wants_dives(hebi11, task)
 
 
 def test_validation_compares_checkpoints_under_the_search_it_names(hebi11, tmp_path):
     """`validate` runs Algorithm 1, or best-first with dives when told (`validation_dives`), whatever the network's
     file asks for: every checkpoint of a run is compared under the same search."""
-    import shutil
-    shutil.copy(weights_path("hebi-11"), tmp_path / "w.pt")
-    record = json.loads(weights_path("hebi-11").with_suffix(".json").read_text())
-    record["dives"] = True
-    (tmp_path / "w.json").write_text(json.dumps(record))
-    h = DQNHeuristic(weights=str(tmp_path / "w.pt"))  # asks for dives
+    h = DQNHeuristic(weights=hebi11_weights(tmp_path, dives=True))  # asks for dives
     reg = registry()
     pairs = [(hebi11, random_task(np.random.default_rng(30 + i), 8, 6)) for i in range(3)]
 
