@@ -53,7 +53,8 @@ def random_prefix(ms, rng):
     return a
 
 
-FORMS = {"plain": {}, "geometry": {"kinematics": True, "reach": True}}  # the universal network's input forms
+FORMS = {"plain": {}, "geometry": {"kinematics": True, "reach": True},  # the universal network's input forms
+         "statics": {"kinematics": True, "reach": True, "statics": True}}
 
 
 def universal_heuristic(ms, seed=0, form="plain"):
@@ -291,30 +292,36 @@ def test_resume_after_kill_reaches_the_same_episode_count_and_logs_each_batch_on
     assert record["config"]["curriculum_episodes"] == 20_000  # from scratch: the paper's curriculum
 
 
-def test_a_network_with_reach_inputs_trains_resumes_and_stores_each_states_geometry(tmp_path):
+@pytest.mark.parametrize("statics", [False, True])
+def test_a_network_with_reach_inputs_trains_resumes_and_stores_each_states_geometry(tmp_path, statics):
     """reach=true: the replay keeps each stored state's reach inputs, a resumed run reads them back, and they are
     the inputs `reach_inputs` gives that state (so the search later shows the network what it was trained on)."""
     from modsyn_plugins.dqn import reach
     small = dict(episodes_per_batch=32, kits_per_batch=2, buffer_episodes=4000, validate_every=100000,
-                 validation_count=1, validation_evaluations=2, kinematics=True, reach=True)
+                 validation_count=1, validation_evaluations=2, kinematics=True, reach=True, statics=statics)
     out = tmp_path / "run"
     dqn_train.train(None, out, episodes=64, progress=False, **small)
     summary = dqn_train.train(None, out, episodes=128, resume=True, progress=False, **small)
     assert summary["episodes"] == 128
     net, record = load_network(out / "best.pt")
     assert net.reach and net.kinematics and record["config"]["reach"]
+    assert net.statics == statics == record["config"]["statics"]
     with np.load(out / "buffer.npz") as d:
         store = env.KitStore(len(d["kit_valid"]), d["kit_valid"].shape[1])
         store.load(d)
-        none = np.zeros((reach.LENGTHS, store.size, 2), dtype=np.float32)  # the kits' own tables are not stored
+        none = np.zeros((reach.LENGTHS, store.size, 3), dtype=np.float32)  # the kits' own tables are not stored
         for e in range(0, len(d["lengths"]), 17):
             kit = store.gather([d["kits"][e]])
             seqs = d["seqs"][e:e + 1].astype(np.int64)
             for t in range(int(d["lengths"][e]) + 1):
                 want = reach.reach_inputs(env.sequence_features(kit, seqs, np.array([t]), 16), np.array([t]),
-                                          np.array([seqs[0, max(t - 1, 0)]]), d["targets"][e:e + 1], none)[0]
+                                          np.array([seqs[0, max(t - 1, 0)]]), d["targets"][e:e + 1], none,
+                                          statics)[0]
                 got = d["geometry"][e, t].astype(np.float32)  # stored as float16
+                assert got.shape == want.shape
                 np.testing.assert_allclose(got[[0, 1, 5]], want[[0, 1, 5]], rtol=2e-3, atol=2e-3)
+                if statics:  # the load of the modules so far needs no table (the other one is the tables')
+                    assert got[6] == pytest.approx(want[6], rel=2e-3, abs=2e-3)
                 assert got[3] == pytest.approx(got[0] - got[2], abs=5e-3)
 
 

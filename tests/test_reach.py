@@ -40,12 +40,13 @@ def test_chains_from_features_have_the_chains_fk_and_limits():
     rng, arms = robots(1, 30)
     for a in arms:
         ch = Chain.of(a)
-        fixed, lower, upper, joints = reach.chains_of(features_of(a), np.array([len(a)]))
-        assert joints[0] == ch.n_joints
-        np.testing.assert_allclose(lower[0], ch.lower, atol=1e-6)
-        np.testing.assert_allclose(upper[0], ch.upper, atol=1e-6)
+        c = reach.chains_of(features_of(a), np.array([len(a)]))
+        assert c.joints[0] == ch.n_joints
+        np.testing.assert_allclose(c.lower[0], ch.lower, atol=1e-6)
+        np.testing.assert_allclose(c.upper[0], ch.upper, atol=1e-6)
+        np.testing.assert_allclose(c.peak[0], ch.peak_torque, rtol=1e-5)
         q = rng.uniform(ch.lower, ch.upper)
-        tip, _ = reach._tip_and_axes(fixed, q[None])
+        tip, _ = reach._tip_and_axes(c.fixed, q[None])
         np.testing.assert_allclose(tip[0], ch.fk(q), atol=1e-6)  # features are float32
 
 
@@ -59,9 +60,13 @@ def test_relaxed_reach_finds_poses_the_robot_reaches_and_never_beats_the_reach_b
         far = T[:3, 3] + rng.normal(size=3) * 0.5
         targets = np.array([np.r_[T[:3, 3], T[:3, 2]], np.r_[far, T[:3, 2]]])
         f = np.repeat(features_of(a), 2, 0)
-        fixed, lower, upper, _ = reach.chains_of(f, np.full(2, len(a)))
-        pe, ae = reach.relaxed_reach(fixed, lower, upper, targets)
+        c = reach.chains_of(f, np.full(2, len(a)))
+        pe, ae, q_found = reach.relaxed_reach(c.fixed, c.lower, c.upper, targets)
         solved += pe[0] < 0.01 and ae[0] < 0.01
+        # the angles it reports are within the limits and give the errors it reports
+        assert np.all((q_found >= c.lower - 1e-9) & (q_found <= c.upper + 1e-9))
+        tip = np.array([ch.fk(qk)[:3, 3] for qk in q_found])
+        np.testing.assert_allclose(np.linalg.norm(tip - targets[:, :3], axis=1), pe, atol=1e-5)
         # no angles bring the tip closer than the sum of the offsets allows
         assert pe[1] >= np.linalg.norm(far) - ch.reach - 1e-6
         if ch.n_joints == 0:  # nothing moves: the error is the distance
@@ -69,19 +74,53 @@ def test_relaxed_reach_finds_poses_the_robot_reaches_and_never_beats_the_reach_b
     assert solved >= 0.7 * len(arms)  # a local method from 4 starts: 79 % measured on these robots
 
 
-def _brute_force(ms: ModuleSet, prefix: Arrangement) -> tuple[float, float]:
-    """The largest offset sum and joint count that the modules of some completion of `prefix` append."""
-    offsets = [float(np.linalg.norm(m.transform.matrix[:3, 3])) for m in ms.modules]
-    best = [-np.inf, -np.inf]
+def test_static_load_is_pinocchios_gravity_torque_over_the_peak_torque():
+    """At random angles and payloads, with gravity down or along a turned base's z, the static load from module
+    features equals max_j |tau_j| / peak_j of RNEA on the robot's pinocchio model (`Robot.gravity_torques`)."""
+    from modsyn.robot import Robot
+    rng, arms = robots(5, 40)
+    checked = 0
+    for a in arms:
+        ch = Chain.of(a)
+        if not ch.n_joints:
+            continue
+        c = reach.chains_of(features_of(a), np.array([len(a)]))
+        q, payload = rng.uniform(ch.lower, ch.upper), float(rng.uniform(0, 2))
+        want = np.max(np.abs(Robot(a).gravity_torques(q, payload)) / ch.peak_torque)
+        assert reach.static_load(c, q[None], np.array([payload]))[0] == pytest.approx(want, rel=1e-5, abs=1e-9)
+        # a base turned so that its x points up: gravity is -x in its frame
+        R = np.array([[0.0, 0, -1], [0, 1, 0], [1, 0, 0]])
+        lifted = reach.static_load(c, q[None], np.array([payload]), down=R.T @ [0, 0, -1.0])[0]
+        assert lifted == pytest.approx(np.max(np.abs(_gravity_along(Robot(a), q, payload, R)) / ch.peak_torque),
+                                       rel=1e-5, abs=1e-9)
+        checked += 1
+    assert checked >= 20
 
-    def walk(a, offset, joints):
+
+def _gravity_along(robot, q, payload, R):
+    """RNEA with the world's gravity seen from a base turned by R (gravity R^T (0, 0, -9.81) in the base's frame)."""
+    import pinocchio as pin
+    model = robot._payload_model(payload) if payload else robot.model
+    model = pin.Model(model)
+    model.gravity.linear = R.T @ np.array([0.0, 0.0, -9.81])
+    return pin.computeGeneralizedGravity(model, model.createData(), q)
+
+
+def _brute_force(ms: ModuleSet, prefix: Arrangement) -> tuple[float, float, float]:
+    """The largest offset sum, the most joints and the least mass that the modules of some completion of `prefix`
+    append."""
+    offsets = [float(np.linalg.norm(m.transform.matrix[:3, 3])) for m in ms.modules]
+    best = [-np.inf, -np.inf, np.inf]
+
+    def walk(a, offset, joints, mass):
         if a.complete:
-            best[0], best[1] = max(best[0], offset), max(best[1], joints)
+            best[:] = max(best[0], offset), max(best[1], joints), min(best[2], mass)
             return
         for j in np.flatnonzero(a.valid_next()):
-            walk(a.append(int(j)), offset + offsets[j], joints + (ms.modules[j].joint is not None))
-    walk(prefix, 0.0, 0)
-    return (best[0], best[1]) if np.isfinite(best[0]) else (0.0, 0.0)
+            m = ms.modules[j]
+            walk(a.append(int(j)), offset + offsets[j], joints + (m.joint is not None), mass + m.mass)
+    walk(prefix, 0.0, 0, 0.0)
+    return tuple(best) if np.isfinite(best[0]) else (0.0, 0.0, 0.0)
 
 
 def test_completion_tables_equal_a_brute_force_over_completions():
@@ -103,7 +142,8 @@ def test_completion_tables_equal_a_brute_force_over_completions():
     assert len(states) > 10  # every (length, last) a prefix can be in: 15 for this kit
 
 
-def test_stored_geometry_is_the_geometry_of_each_state():
+@pytest.mark.parametrize("statics", [False, True])
+def test_stored_geometry_is_the_geometry_of_each_state(statics):
     """What training stores per state (`episode_geometry`, one batched call) equals the inputs the search computes
     for that state alone (`reach_inputs`), so the network is trained on what it is later shown."""
     rng, arms = robots(5, 6)
@@ -112,14 +152,16 @@ def test_stored_geometry_is_the_geometry_of_each_state():
     tables = np.stack([reach.completion_tables(a.module_set, 48) for a in arms])
     targets = rng.uniform(-0.6, 0.6, (len(arms), 6))
     targets[:, 3:] /= np.linalg.norm(targets[:, 3:], axis=1, keepdims=True)
-    rows = env.episode_geometry(stacked, tables, [a.indices for a in arms], targets, 16)
+    targets = targets.astype(np.float32)  # as a buffer holds them
+    rows = env.episode_geometry(stacked, tables, [a.indices for a in arms], targets, 16, statics)
     for a, k, t, got in zip(arms, kits, targets, rows):
         assert len(got) == len(a) + 1
         for n in range(len(a) + 1):
             prefix = Arrangement(a.module_set, a.indices[:n])
             last = np.array([a.indices[n - 1] if n else 0])
             want = reach.reach_inputs(features_of(prefix), np.array([n]), last, t[None],
-                                      reach.completion_tables(a.module_set))
+                                      reach.completion_tables(a.module_set), statics)
+            assert want.shape == (1, reach.width(statics))
             np.testing.assert_allclose(got[n], want[0], rtol=1e-5, atol=1e-5)
 
 

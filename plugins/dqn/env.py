@@ -17,7 +17,7 @@ from modsyn.task import Box, Grid, Target, Task, random_task
 from modsyn.workcell import FAMILIES, generate_workcell
 
 from .features import FEATURES, KitArrays, masks
-from .reach import REACH, reach_inputs
+from .reach import reach_inputs
 
 GRID_SIZE = 2 * 125  # the two obstacle channels of modsyn.occupancy, flattened
 
@@ -134,11 +134,11 @@ class ReplayBuffer:
     """Episodes as (kit slot, module sequence, target, obstacle encoding, reached), and with `geometry`, the reach
     inputs (`reach.reach_inputs`) of each of the episode's states, computed once when it is stored."""
 
-    def __init__(self, capacity: int, n_max: int, encoding: str = "overlap", geometry: bool = False):
+    def __init__(self, capacity: int, n_max: int, encoding: str = "overlap", geometry: int = 0):
         self.encoding = encoding
         self.KEYS = ("kits", "seqs", "lengths", "targets", "grids", "reach") + (("geometry",) if geometry else ())
         if geometry:
-            self.geometry = np.zeros((capacity, n_max + 1, REACH), dtype=np.float16)
+            self.geometry = np.zeros((capacity, n_max + 1, geometry), dtype=np.float16)
         self.kits = np.zeros(capacity, dtype=np.int64)
         self.seqs = np.full((capacity, n_max), -1, dtype=np.int16)
         self.lengths = np.zeros(capacity, dtype=np.int16)
@@ -176,7 +176,8 @@ class ReplayBuffer:
         self.size, self.head = n, int(d["head"])
 
 
-def episode_geometry(kits: KitArrays, tables: np.ndarray, seqs, targets, n_max: int) -> list[np.ndarray]:
+def episode_geometry(kits: KitArrays, tables: np.ndarray, seqs, targets, n_max: int,
+                     statics: bool = False) -> list[np.ndarray]:
     """The reach inputs of every state of each episode (lengths 0 .. len(seq)), in one batched call: `kits` and
     `tables` (E x LENGTHS x M x 2) hold each episode's catalogue, `targets` (E x 6) its target."""
     e = np.concatenate([np.full(len(s) + 1, k) for k, s in enumerate(seqs)])
@@ -186,7 +187,10 @@ def episode_geometry(kits: KitArrays, tables: np.ndarray, seqs, targets, n_max: 
         padded[k, :len(s)] = s
     rows = KitArrays(**{f.name: getattr(kits, f.name)[e] for f in fields(KitArrays)})
     last = padded[e, np.maximum(t - 1, 0)]
-    x = reach_inputs(sequence_features(rows, padded[e], t, n_max), t, last, np.asarray(targets)[e], tables[e])
+    # the targets as the buffer stores them (float32): which least-squares start wins, and so the pose the static
+    # loads are taken in, can turn on the last bit
+    x = reach_inputs(sequence_features(rows, padded[e], t, n_max), t, last,
+                     np.asarray(targets, dtype=np.float32)[e], tables[e], statics)
     return np.split(x, np.cumsum([len(s) + 1 for s in seqs])[:-1])
 
 
@@ -266,7 +270,8 @@ def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, to
             geometry = None
             if getattr(net, "reach", False):
                 geometry = reach_inputs(sequence_features(sub, seqs[idx], lengths[idx], n_max), lengths[idx],
-                                        seqs[idx, np.maximum(lengths[idx] - 1, 0)], targets[idx], tables[idx])
+                                        seqs[idx, np.maximum(lengths[idx] - 1, 0)], targets[idx], tables[idx],
+                                        getattr(net, "statics", False))
             q = make_batch(torch, sub, seqs[idx], lengths[idx], targets[idx], grids[idx], n_max, geometry).q(net)
             logits = masked(q, torch.from_numpy(mask)) / max(temperature, 1e-6)
             choice = torch.distributions.Categorical(logits=logits).sample().numpy()

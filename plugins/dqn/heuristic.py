@@ -44,7 +44,7 @@ from modsyn.interfaces import Configurable, Option
 from modsyn.occupancy import encoding_of
 
 from .features import KitArrays, module_features
-from .reach import completion_tables, reach_inputs
+from .reach import DOWN, completion_tables, reach_inputs
 from .network import _torch, load_network, masked
 
 WEIGHTS = Path(__file__).parent / "weights"
@@ -142,7 +142,9 @@ class LoadedNetwork:
                 g = torch.from_numpy(np.array(local.occupancy())).expand(nt, -1, -1, -1)
                 g = self.net.conv(g.unsqueeze(1))
             frozen = None if self.universal else self.net.frozen(t, g)
-        self._task = (task, version, t, g, frozen, local.target_array)
+        # gravity, -z in the world, in the base's frame (the static loads' `down`)
+        down = -np.asarray(task.base, dtype=float)[2, :3] if task.base is not None else DOWN
+        self._task = (task, version, t, g, frozen, local.target_array, down)
         return t, g, frozen
 
     def q_values(self, arrangement, task, mask: bool = True) -> np.ndarray:
@@ -160,7 +162,8 @@ class LoadedNetwork:
                     n = len(arrangement)
                     geometry = torch.from_numpy(reach_inputs(
                         np.broadcast_to(seq, (nt,) + seq.shape), np.full(nt, n),
-                        np.full(nt, arrangement.indices[-1] if n else 0), self._task[5], self.tables))
+                        np.full(nt, arrangement.indices[-1] if n else 0), self._task[5], self.tables,
+                        self.net.statics, task.payload, self._task[6]))
                 q = self.net.scores(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
                                     self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g, geometry)
             else:

@@ -20,7 +20,7 @@ from pathlib import Path
 from modsyn.files import atomic_write, json_text
 
 from .features import FEATURES
-from .reach import REACH
+from .reach import width as reach_width
 
 ARCHITECTURES = ("one-hot", "universal")
 OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}  # Task.occupancy (the paper's), modsyn.occupancy (exact overlap)
@@ -156,10 +156,12 @@ def chain_summary(sequence, target):
 
 
 def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channels: int = 16, grid_shape=(5, 5, 5),
-                    kinematics: bool = False, reach: bool = False):
+                    kinematics: bool = False, reach: bool = False, statics: bool = False):
     """`kinematics`: the trunk also reads `chain_summary` (appended after the rest, so `with_kinematics` can add it
     to a trained network without changing a score); `reach`: and, last, `reach.reach_inputs` of the arrangement at
-    the target (computed by the caller, in numpy: `scores(..., geometry=)`)."""
+    the target (computed by the caller, in numpy: `scores(..., geometry=)`), with `statics` their static loads too."""
+    if statics and not reach:
+        raise ValueError("statics=true needs reach=true: the static loads are taken in the least squares' pose")
     torch = _torch()
     nn = torch.nn
 
@@ -168,7 +170,7 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
 
         def __init__(self):
             super().__init__()
-            self.n_max, self.kinematics, self.reach = n_max, kinematics, reach
+            self.n_max, self.kinematics, self.reach, self.statics = n_max, kinematics, reach, statics
             self.encode = nn.Sequential(nn.Linear(FEATURES, embed), nn.ReLU(), nn.Linear(embed, embed), nn.ReLU())
             self.conv = _conv(torch, OBSTACLE_INPUTS["overlap"], channels)
             with torch.no_grad():
@@ -176,7 +178,7 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             # sequence | catalogue mean, max | sums of the sequence's raw features (joints, mass, offsets) | torque
             # check | target | obstacles
             n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv + (KINEMATIC if kinematics else 0) \
-                + (REACH if reach else 0)
+                + (reach_width(statics) if reach else 0)
             self.trunk = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
                                        nn.Linear(hidden, hidden), nn.ReLU())
             # Q(s, m) = w . relu(A h(s) + B e(m) + b): a two-layer scorer of (state, candidate), cheap for many m
@@ -186,7 +188,7 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
 
         def forward(self, sequence, kit, kit_valid, torque, target, grid, geometry=None):
             """sequence B x n_max x F (zero rows past the arrangement's end), kit B x M x F, kit_valid B x M,
-            torque B, target B x 6, grid B x 2 x 5 x 5 x 5, geometry B x REACH (`reach.reach_inputs`, for a
+            torque B, target B x 6, grid B x 2 x 5 x 5 x 5, geometry B x `reach.width` (`reach.reach_inputs`, for a
             `reach` network) -> Q B x M (unmasked)."""
             return self.scores(sequence, kit, kit_valid, torque, target, self.conv(grid), geometry)
 
@@ -288,7 +290,8 @@ def network_from_config(cfg: dict):
         arch = cfg.get("architecture", "one-hot")
         if arch == "universal":
             return build_universal(int(cfg["n_max"]), int(cfg["embed"]), int(cfg["hidden"]), int(cfg["channels"]),
-                                   kinematics=bool(cfg.get("kinematics", False)), reach=bool(cfg.get("reach", False)))
+                                   kinematics=bool(cfg.get("kinematics", False)), reach=bool(cfg.get("reach", False)),
+                                   statics=bool(cfg.get("statics", False)))
         if arch == "one-hot":
             return build_network(int(cfg["n_max"]), len(cfg["modules"]), tuple(int(g) for g in cfg["grid_shape"]),
                                  int(cfg["hidden"]), int(cfg["channels"]), obstacle_input(cfg))

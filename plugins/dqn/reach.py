@@ -7,16 +7,21 @@ ranked complete robots of unseen kits at AUC 0.72, a few steps of least squares 
 - `relaxed_reach`: how close the arrangement so far brings its end to a target's position and tool axis when its
   joints move within their limits: damped least squares from fixed starts; obstacles, torque and the tool still to
   come are ignored (the network learns what they add);
-- `reach_inputs`: both, per (arrangement, target), as the network reads them (`REACH` numbers).
+- `static_load`: with `statics`, how near the arm's joints are to their peak torque holding it still in the pose the
+  least squares found, with the modules so far and with the least mass a completion must add hung at the tip (the
+  joint a light wrist would be overloaded in, which reach alone does not see);
+- `reach_inputs`: these, per (arrangement, target), as the network reads them (`REACH`, + `STATICS`, numbers).
 
 Everything is read from module feature vectors (`features.py`), never from a module's index or name, so the inputs
 are the same for a permuted or renamed catalogue.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
-from modsyn.bounds import Completions
+from modsyn.bounds import GRAVITY, Completions
 from modsyn.module import KINDS
 
 REACH = 6           # position error, axis error, offset a completion can add, their difference, joints: to add, so far
@@ -27,6 +32,9 @@ AXIS_WEIGHT = 0.3   # m per unit of axis error (1 - n . n_target) in the least s
 DAMPING = 1e-3
 MAX_STEP = 0.5      # rad per joint and iteration: larger steps of a linearisation overshoot
 JOINT_SCALE = 8.0   # joint counts enter the network divided by this
+STATICS = 2         # torque over peak torque, worst joint: of the modules so far; with a completion's least mass
+MAX_LOAD = 4.0      # torque ratios enter the network clipped here: past it, every ratio means "far too weak"
+DOWN = np.array([0.0, 0.0, -1.0])  # gravity in the base's frame, unless the caller says otherwise
 
 _K = len(KINDS)
 _ACTUATOR = KINDS.index("actuator")
@@ -43,48 +51,69 @@ def module_transforms(features: np.ndarray) -> np.ndarray:
     return T
 
 
-def chains_of(sequence: np.ndarray, lengths: np.ndarray):
-    """(fixed B x (J+1) x 4 x 4, lower B x J, upper B x J, joints B) of arrangements given as module features
-    (B x L x F, rows past `lengths` ignored), in `modsyn.chain.Chain`'s form: T_tip = F0 Rz(q1) F1 ... Rz(qn) Fn.
-    Arrangements with fewer than J joints are padded with joints fixed at 0 and identity transforms."""
+class Chains(NamedTuple):
+    """Arrangements given as module features, in `modsyn.chain.Chain`'s form (T_tip = F0 Rz(q1) F1 ... Rz(qn) Fn),
+    padded to J joints fixed at 0 with identity transforms and infinite peak torque."""
+
+    fixed: np.ndarray   # B x (J+1) x 4 x 4
+    lower: np.ndarray   # B x J
+    upper: np.ndarray   # B x J
+    peak: np.ndarray    # B x J, Nm
+    joints: np.ndarray  # B
+    body: np.ndarray    # B x L: the body each module's mass is on (`Chain.inertias`': an actuator's, the one before)
+    com: np.ndarray     # B x L x 3, in that body's frame
+    mass: np.ndarray    # B x L, kg (0 past the arrangement's end)
+
+
+def chains_of(sequence: np.ndarray, lengths: np.ndarray) -> Chains:
+    """The chains of arrangements given as module features (B x L x F, rows past `lengths` ignored)."""
     B = len(sequence)
     lengths = np.asarray(lengths)
     L = int(lengths.max(initial=0))
-    actuator = (sequence[:, :L, _ACTUATOR] > 0.5) & (np.arange(L)[None, :] < lengths[:, None])
+    on = np.arange(L)[None, :] < lengths[:, None]
+    actuator = (sequence[:, :L, _ACTUATOR] > 0.5) & on
     joints = actuator.sum(1)
     J = int(joints.max(initial=0))
     fixed = np.broadcast_to(_EYE, (B, J + 1, 4, 4)).copy()
-    lower, upper = np.zeros((B, J)), np.zeros((B, J))
+    lower, upper, peak = np.zeros((B, J)), np.zeros((B, J)), np.full((B, J), np.inf)
+    body, com = np.zeros((B, L), dtype=np.int64), np.zeros((B, L, 3))
+    mass = np.where(on, sequence[:, :L, _K + 12], 0.0).astype(np.float64)
     T = np.broadcast_to(_EYE, (B, 4, 4)).copy()
     count = np.zeros(B, dtype=np.int64)
     rows = np.arange(B)
     M = module_transforms(sequence[:, :L].astype(np.float64))
     for i in range(L):
-        on = i < lengths
-        T[on] = T[on] @ M[on, i]
+        body[:, i] = count
+        com[:, i] = (T[:, :3, :3] @ sequence[:, i, _K + 13:_K + 16, None].astype(np.float64))[..., 0] + T[:, :3, 3]
+        T[on[:, i]] = T[on[:, i]] @ M[on[:, i], i]
         a = np.flatnonzero(actuator[:, i])
         if len(a):
             fixed[a, count[a]] = T[a]
             lower[a, count[a]] = sequence[a, i, _K + 9] * np.pi
             upper[a, count[a]] = sequence[a, i, _K + 10] * np.pi
+            peak[a, count[a]] = 10.0 ** sequence[a, i, _K + 11].astype(np.float64)
             T[a] = _EYE
             count[a] += 1
     fixed[rows, count] = T
-    return fixed, lower, upper, joints
+    return Chains(fixed, lower, upper, peak, joints, body, com, mass)
 
 
-def _tip_and_axes(fixed, q):
-    """Tip poses (B x 4 x 4) and each joint's frame (B x J x 4 x 4) at angles q (B x J)."""
+def _tip_and_axes(fixed, q, bodies: bool = False):
+    """Tip poses (B x 4 x 4) and each joint's frame (B x J x 4 x 4) at angles q (B x J); with `bodies`, also each
+    body's frame (B x (J+1) x 4 x 4: body 0's is the base's, body j's joint j's frame turned by q_j)."""
     T = fixed[:, 0]
     frames = np.empty(q.shape + (4, 4))
+    out = np.broadcast_to(_EYE, (len(q), q.shape[1] + 1, 4, 4)).copy() if bodies else None
     c, s = np.cos(q)[..., None], np.sin(q)[..., None]
     for j in range(q.shape[1]):
         frames[:, j] = T
         turned = T.copy()  # T Rz(q_j): the frame's x and y columns turn about its z
         turned[:, :, 0] = c[:, j] * T[:, :, 0] + s[:, j] * T[:, :, 1]
         turned[:, :, 1] = c[:, j] * T[:, :, 1] - s[:, j] * T[:, :, 0]
+        if bodies:
+            out[:, j + 1] = turned
         T = turned @ fixed[:, j + 1]
-    return T, frames
+    return (T, frames, out) if bodies else (T, frames)
 
 
 def _cross(a, b):
@@ -94,9 +123,9 @@ def _cross(a, b):
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
 
 
-def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray]:
-    """(position error (m), axis error 1 - n . n_target) of the best of `STARTS` damped least-squares descents, per
-    chain (B) and its target (B x 6: position, axis)."""
+def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(position error (m), axis error 1 - n . n_target, joint angles B x J) of the best of `STARTS` damped
+    least-squares descents, per chain (B) and its target (B x 6: position, axis)."""
     B, J = lower.shape
     S = STARTS
     F = np.repeat(fixed, S, 0)
@@ -118,19 +147,51 @@ def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray]
     pe = np.linalg.norm(p - p_t, axis=1).reshape(B, S)
     ae = (1.0 - (n * n_t).sum(1)).reshape(B, S)
     best = (pe + AXIS_WEIGHT * ae).argmin(1)
-    return pe[np.arange(B), best], ae[np.arange(B), best]
+    rows = np.arange(B)
+    return pe[rows, best], ae[rows, best], q.reshape(B, S, J)[rows, best]
+
+
+def width(statics: bool) -> int:
+    """How many numbers `reach_inputs` gives per (arrangement, target)."""
+    return REACH + (STATICS if statics else 0)
+
+
+def static_load(chains: Chains, q, tip_mass, down=DOWN) -> np.ndarray:
+    """max_j |tau_j| / peak_j (B): the static torque of each joint holding the chains still at angles q (B x J)
+    against gravity (`down`, a unit vector in the base's frame, times 9.81) with `tip_mass` (B, kg) at the tip, over
+    its actuator's peak torque. tau_j = z_j . ((S_j - M_j o_j) x g), with M_j and S_j the mass and first moment of
+    everything past joint j (`Chain`'s bodies j+1 .. n and the tip mass)."""
+    B, J = q.shape
+    if not J:
+        return np.zeros(B)
+    tip, frames, bodies = _tip_and_axes(chains.fixed, q, bodies=True)
+    rows = np.arange(B)[:, None]
+    world = (bodies[rows, chains.body, :3, :3] @ chains.com[..., None])[..., 0] + bodies[rows, chains.body, :3, 3]
+    mass = np.zeros((B, J + 1))
+    moment = np.zeros((B, J + 1, 3))
+    np.add.at(mass, (rows, chains.body), chains.mass)
+    np.add.at(moment, (rows, chains.body), chains.mass[..., None] * world)
+    last = (np.arange(B), chains.joints)
+    mass[last] += tip_mass
+    moment[last] += np.asarray(tip_mass)[:, None] * tip[:, :3, 3]
+    # what joint j holds: bodies j+1 .. J (a padded joint has nothing past it but a zero mass)
+    M = np.cumsum(mass[:, ::-1], 1)[:, ::-1][:, 1:]
+    S = np.cumsum(moment[:, ::-1], 1)[:, ::-1][:, 1:]
+    z, o = frames[:, :, :3, 2], frames[:, :, :3, 3]
+    tau = (z * _cross(S - M[..., None] * o, GRAVITY * np.broadcast_to(down, S.shape))).sum(-1)
+    return (np.abs(tau) / chains.peak).max(1)
 
 
 def completion_tables(module_set, size: int | None = None) -> np.ndarray:
-    """LENGTHS x size x 2 for one catalogue (`size` >= its module count; padding rows 0): at [length, last], the
-    largest offset sum and the most joints that the modules of a completion can append (`modsyn.bounds.Completions`,
-    the dynamic programming over the connection rule); 0 for a complete arrangement or one nothing completes; the
-    row of length 0, whatever `last`, is the root's."""
+    """LENGTHS x size x 3 for one catalogue (`size` >= its module count; padding rows 0): at [length, last], the
+    largest offset sum, the most joints and the least mass that the modules of a completion can append
+    (`modsyn.bounds.Completions`, the dynamic programming over the connection rule); 0 for a complete arrangement or
+    one nothing completes; the row of length 0, whatever `last`, is the root's."""
     c = Completions.of(module_set)
-    table = np.zeros((LENGTHS, size or len(module_set), 2), dtype=np.float32)
+    table = np.zeros((LENGTHS, size or len(module_set), 3), dtype=np.float32)
     for last, length in c.states():
-        left = (c.max_reach(last, length), c.max_joints(last, length))
-        left = left if np.isfinite(left[0]) else (0.0, 0.0)
+        left = (c.max_reach(last, length), c.max_joints(last, length), c.least_cost(last, length, 0.0, 1.0, -np.inf))
+        left = left if np.isfinite(left[0]) else (0.0, 0.0, 0.0)
         if last is None:
             table[0] = left
         elif length < LENGTHS:
@@ -138,15 +199,21 @@ def completion_tables(module_set, size: int | None = None) -> np.ndarray:
     return table
 
 
-def reach_inputs(sequence, lengths, last, targets, tables) -> np.ndarray:
-    """B x REACH network inputs of arrangements (module features B x L x F, `lengths`, index of the last module
-    `last`) at their targets (B x 6, in the base's frame), with each arrangement's catalogue tables (B x LENGTHS x M x
-    2, or one LENGTHS x M x 2 shared)."""
+def reach_inputs(sequence, lengths, last, targets, tables, statics: bool = False, payload=0.0,
+                 down=DOWN) -> np.ndarray:
+    """B x REACH (+ STATICS with `statics`) network inputs of arrangements (module features B x L x F, `lengths`,
+    index of the last module `last`) at their targets (B x 6, in the base's frame), with each arrangement's catalogue
+    tables (B x LENGTHS x M x 3, or one LENGTHS x M x 3 shared); `payload` (kg, B or one) and gravity's direction
+    in the base's frame (`down`) enter the static load."""
     lengths = np.asarray(lengths)
-    fixed, lower, upper, joints = chains_of(sequence, lengths)
-    pe, ae = relaxed_reach(fixed, lower, upper, np.asarray(targets, dtype=np.float64))
+    chains = chains_of(sequence, lengths)
+    pe, ae, q = relaxed_reach(chains.fixed, chains.lower, chains.upper, np.asarray(targets, dtype=np.float64))
     rows = np.arange(len(lengths))
     idx = np.minimum(lengths, LENGTHS - 1), np.maximum(np.asarray(last), 0)
     left = tables[idx] if tables.ndim == 3 else tables[rows, idx[0], idx[1]]
-    return np.stack([pe, ae, left[:, 0], pe - left[:, 0], left[:, 1] / JOINT_SCALE, joints / JOINT_SCALE],
-                    1).astype(np.float32)
+    x = [pe, ae, left[:, 0], pe - left[:, 0], left[:, 1] / JOINT_SCALE, chains.joints / JOINT_SCALE]
+    if statics:
+        payload = np.broadcast_to(np.asarray(payload, dtype=np.float64), lengths.shape)
+        x += [np.minimum(static_load(chains, q, payload, down), MAX_LOAD),
+              np.minimum(static_load(chains, q, payload + left[:, 2], down), MAX_LOAD)]
+    return np.stack(x, 1).astype(np.float32)

@@ -38,6 +38,7 @@ from modsyn.task import random_task
 from . import env
 from .features import KitArrays, masks
 from .reach import completion_tables
+from .reach import width as reach_width
 
 
 @dataclass
@@ -78,6 +79,7 @@ class Config:
     embed: int = 64
     kinematics: bool = False         # universal network: the trunk also reads the chain's geometry (chain_summary)
     reach: bool = False              # ... and what the arrangement reaches and can still add (reach.reach_inputs)
+    statics: bool = False            # ... and how near its joints are to their peak torque (reach.static_load)
     hidden: int = 256
     channels: int = 16
     validation_count: int = 6
@@ -237,8 +239,10 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             if cfg.kinematics and not init_net.kinematics:
                 init_net = with_kinematics(init_net)
             cfg.kinematics = init_net.kinematics
-            if cfg.reach != init_net.reach:
-                raise ValueError(f"--init {cfg.init}: reach={str(init_net.reach).lower()} is the network's form")
+            for form in ("reach", "statics"):
+                if getattr(cfg, form) != getattr(init_net, form):
+                    raise ValueError(f"--init {cfg.init}: {form}={str(getattr(init_net, form)).lower()} is the "
+                                     f"network's form")
             config_blob = network_config(cfg)
 
     def new_net():
@@ -248,7 +252,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         net.load_state_dict(init_net.state_dict())
     target_net.load_state_dict(net.state_dict())
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
-    buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles, geometry=cfg.reach)
+    buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles,
+                              geometry=reach_width(cfg.statics) if cfg.reach else 0)
     pool = env.WorkcellPool(cfg.workcell_pool, encoding=cfg.obstacles) if cfg.workcell_share > 0 else None
     batches_alive = cfg.buffer_episodes // cfg.episodes_per_batch + 2
     store = env.KitStore(batches_alive * cfg.kits_per_batch, cfg.max_modules)
@@ -381,7 +386,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         if cfg.reach:
             ks = np.array([k for k, _, _ in episodes])
             geometry = env.episode_geometry(store.gather(kit_slots[ks]), tables[ks], [seqs[k] for k in ks],
-                                            [g.target_array[0] for _, g, _ in episodes], cfg.n_max)
+                                            [g.target_array[0] for _, g, _ in episodes], cfg.n_max, cfg.statics)
         for (k, task, terminal), g in zip(episodes, geometry):
             buffer.add(kit_slots[k], seqs[k], task, terminal, g)
         stats["episodes"] += len(seqs)
