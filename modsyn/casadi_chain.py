@@ -235,8 +235,9 @@ def cache_dir() -> Path:
     return d
 
 
-def compiled(f: ca.Function) -> ca.Function:
-    """`f` as compiled C, cached on disk by the hash of its code; the interpreted `f` where there is no compiler."""
+def compiled(f: ca.Function, optimize: bool | None = None) -> ca.Function:
+    """`f` as compiled C, cached on disk by the hash of its code; the interpreted `f` where there is no compiler.
+    `optimize`: -O1 (True) or -O0 (False); None decides by the function's size (see `_compile`)."""
     with _lock:
         key = f.name()
         if key in _cache:
@@ -245,14 +246,14 @@ def compiled(f: ca.Function) -> ca.Function:
         result = f
         if cc and os.environ.get("MODSYN_NO_JIT") != "1":
             try:
-                result = _compile(f, cc)
+                result = _compile(f, cc, optimize)
             except (subprocess.CalledProcessError, OSError, RuntimeError) as e:
                 warnings.warn(f"modsyn: compiling {key} failed ({e}); using the interpreted CasADi function")
         _cache[key] = result
         return result
 
 
-def _compile(f: ca.Function, cc: str) -> ca.Function:
+def _compile(f: ca.Function, cc: str, optimize: bool | None = None) -> ca.Function:
     with tempfile.TemporaryDirectory() as tmp:
         name = f.name()
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -260,12 +261,12 @@ def _compile(f: ca.Function, cc: str) -> ca.Function:
         cg.generate(tmp + os.sep)
         src = Path(tmp, f"{name}.c").read_text()
         digest = hashlib.sha1(src.encode()).hexdigest()[:16]
-        so = cache_dir() / f"{name}-{digest}.so"
+        so = cache_dir() / f"{name}-{digest}{'' if optimize is None else '-O' + str(int(optimize))}.so"
         if not so.exists():
             part = so.with_suffix(f".{os.getpid()}.tmp")
             # -O0 on the large collision-aware step: as fast to run as -O2 there (it is straight-line code) and
             # 10x faster to compile (1 s instead of 11 s)
-            opt = "-O1" if f.n_instructions() < 10000 else "-O0"
+            opt = "-O1" if (f.n_instructions() < 10000 if optimize is None else optimize) else "-O0"
             subprocess.run([cc, opt, "-shared", "-fPIC", "-o", str(part), str(Path(tmp, f"{name}.c")), "-lm"],
                            check=True, capture_output=True)
             os.replace(part, so)

@@ -123,32 +123,89 @@ def _cross(a, b):
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
 
 
+def _bucket(J: int) -> int:
+    """The joint count of the compiled descent that serves chains of J joints (padded to it)."""
+    return next(b for b in (2, 4, 6, 8, 12, 16, J) if b >= J)
+
+
+def _descent(j_max: int):
+    """The damped least squares of `relaxed_reach` (its `ITERATIONS` steps, then the errors) as one compiled CasADi
+    function of columns [q0 (J); F (12 (J+1), `modsyn.casadi_chain`'s layout); target (6); lower (J); upper (J)]
+    -> [q; position error; axis error], for chains padded to J = j_max joints."""
+    import casadi as ca
+
+    from modsyn import casadi_chain as cc
+    key = ("relaxed-reach", j_max)
+    if key not in cc._cache:
+        x = ca.SX.sym("x", j_max + 12 * (j_max + 1) + 6 + 2 * j_max)
+        q, o = x[:j_max], j_max
+        F = [(ca.reshape(x[o + 12 * i:o + 12 * i + 9], 3, 3), x[o + 12 * i + 9:o + 12 * i + 12])
+             for i in range(j_max + 1)]
+        o += 12 * (j_max + 1)
+        p_t, n_t = x[o:o + 3], x[o + 3:o + 6]
+        lo, hi = x[o + 6:o + 6 + j_max], x[o + 6 + j_max:o + 6 + 2 * j_max]
+
+        for _ in range(ITERATIONS):
+            bodies, (R, p) = cc._forward(q, F, j_max)
+            n = R[:, 2]
+            residual = ca.vertcat(p - p_t, AXIS_WEIGHT * (n - n_t))
+            # joint j turns body j+1 about its z axis, through its origin
+            jac = ca.horzcat(*[ca.vertcat(ca.cross(z, p - o), AXIS_WEIGHT * ca.cross(z, n))
+                               for z, o in ((Rb[:, 2], tb) for Rb, tb in bodies[1:])])
+            step = _cholesky_solve(jac @ jac.T + DAMPING * ca.SX.eye(6), residual)
+            dq = -(jac.T @ step)
+            q = ca.fmin(ca.fmax(q + ca.fmin(ca.fmax(dq, -MAX_STEP), MAX_STEP), lo), hi)
+        _, (R, p) = cc._forward(q, F, j_max)
+        n = R[:, 2]
+        f = ca.Function(f"relaxed_reach_j{j_max}_i{ITERATIONS}", [x],
+                        [ca.vertcat(q, ca.norm_2(p - p_t), 1.0 - ca.dot(n, n_t))])
+        # -O1: twice as fast as -O0 here, for 2-4 s of compiling once per machine
+        cc._cache[key] = cc.compiled(f, optimize=True)
+    return cc._cache[key]
+
+
+def _cholesky_solve(A, b):
+    """A^-1 b for a symmetric positive definite SX matrix, by Cholesky: a tenth of the code `ca.solve`'s QR
+    generates for it."""
+    import casadi as ca
+    n = A.shape[0]
+    L = [[None] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            acc = A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))
+            L[i][j] = ca.sqrt(acc) if i == j else acc / L[j][j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = (b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))) / L[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
+    return ca.vertcat(*x)
+
+
 def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(position error (m), axis error 1 - n . n_target, joint angles B x J) of the best of `STARTS` damped
-    least-squares descents, per chain (B) and its target (B x 6: position, axis)."""
+    least-squares descents (`_descent`), per chain (B) and its target (B x 6: position, axis). Compiled: in numpy,
+    a search's 10 targets cost 4 ms per node, nearly all of it per-operation overhead; in C, 1 ms."""
     B, J = lower.shape
-    S = STARTS
-    F = np.repeat(fixed, S, 0)
-    lo, hi = np.repeat(lower, S, 0), np.repeat(upper, S, 0)
-    p_t, n_t = np.repeat(targets[:, :3], S, 0), np.repeat(targets[:, 3:6], S, 0)
-    q = lo + np.tile(_FRACTIONS[:, :J], (B, 1)) * (hi - lo)
-    eye = DAMPING * np.eye(6)
-    for it in range(ITERATIONS + 1 if J else 1):
-        T, frames = _tip_and_axes(F, q)
-        p, n = T[:, :3, 3], T[:, :3, 2]
-        if it == ITERATIONS or not J:
-            break
-        residual = np.concatenate([p - p_t, AXIS_WEIGHT * (n - n_t)], 1)
-        z, o = frames[:, :, :3, 2], frames[:, :, :3, 3]
-        jac = np.concatenate([_cross(z, p[:, None] - o), AXIS_WEIGHT * _cross(z, n[:, None])], 2)  # BS x J x 6
-        step = np.linalg.solve(np.swapaxes(jac, 1, 2) @ jac + eye, residual[..., None])[..., 0]  # J J^T y = r
-        dq = -(jac @ step[..., None])[..., 0]
-        q = np.clip(q + np.clip(dq, -MAX_STEP, MAX_STEP), lo, hi)
-    pe = np.linalg.norm(p - p_t, axis=1).reshape(B, S)
-    ae = (1.0 - (n * n_t).sum(1)).reshape(B, S)
+    S, jm = STARTS, _bucket(J)
+    if not B:
+        return np.zeros(0), np.zeros(0), np.zeros((0, J))
+    F = np.broadcast_to(_EYE, (B, jm + 1, 4, 4)).copy()
+    F[:, :J + 1] = fixed
+    packed = np.concatenate([np.swapaxes(F[..., :3, :3], -1, -2).reshape(B, jm + 1, 9), F[..., :3, 3]],
+                            -1).reshape(B, -1)
+    lo, hi = np.zeros((B, jm)), np.zeros((B, jm))
+    lo[:, :J], hi[:, :J] = lower, upper
+    q0 = np.zeros((B, S, jm))
+    q0[:, :, :J] = lower[:, None] + _FRACTIONS[None, :, :J] * (upper - lower)[:, None]
+    columns = np.concatenate([q0, np.repeat(np.concatenate([packed, targets[:, :6], lo, hi], 1)[:, None], S, 1)],
+                             2).reshape(B * S, -1)
+    out = np.asarray(_descent(jm).map(B * S)(columns.T)).T.reshape(B, S, jm + 2)
+    pe, ae = out[..., jm], out[..., jm + 1]
     best = (pe + AXIS_WEIGHT * ae).argmin(1)
     rows = np.arange(B)
-    return pe[rows, best], ae[rows, best], q.reshape(B, S, J)[rows, best]
+    return pe[rows, best], ae[rows, best], out[rows, best, :J]
 
 
 def width(statics: bool) -> int:
