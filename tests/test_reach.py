@@ -178,3 +178,17 @@ def test_random_completions_have_exactly_the_joints_asked_for_or_are_refused():
             assert a.complete and int(ms.is_actuator[list(seq)].sum()) == n
         with pytest.raises(ValueError, match="no complete arrangement"):
             c.random_completion(rng, most + 1)
+
+
+@pytest.mark.parametrize("statics", [False, True])
+def test_one_arrangement_at_many_targets_is_that_arrangement_repeated(statics):
+    """The search's form (one row of features, every target) gives what one row per target gives."""
+    rng, arms = robots(7, 8)
+    for a in arms:
+        targets = rng.uniform(-0.6, 0.6, (10, 6))
+        targets[:, 3:] /= np.linalg.norm(targets[:, 3:], axis=1, keepdims=True)
+        tables, f, last = reach.completion_tables(a.module_set), features_of(a), a.indices[-1]
+        once = reach.reach_inputs(f, [len(a)], [last], targets, tables, statics, payload=0.5)
+        rows = reach.reach_inputs(np.repeat(f, 10, 0), np.full(10, len(a)), np.full(10, last), targets, tables,
+                                  statics, payload=0.5)
+        np.testing.assert_array_equal(once, rows)

@@ -161,8 +161,7 @@ class LoadedNetwork:
                 if self.tables is not None:  # what the arrangement reaches of each target, in the base's frame
                     n = len(arrangement)
                     geometry = torch.from_numpy(reach_inputs(
-                        np.broadcast_to(seq, (nt,) + seq.shape), np.full(nt, n),
-                        np.full(nt, arrangement.indices[-1] if n else 0), self._task[5], self.tables,
+                        seq[None], [n], [arrangement.indices[-1] if n else 0], self._task[5], self.tables,
                         self.net.statics, task.payload, self._task[6]))
                 q = self.net.scores(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
                                     self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g, geometry)

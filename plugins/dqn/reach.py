@@ -261,10 +261,16 @@ def reach_inputs(sequence, lengths, last, targets, tables, statics: bool = False
     """B x REACH (+ STATICS with `statics`) network inputs of arrangements (module features B x L x F, `lengths`,
     index of the last module `last`) at their targets (B x 6, in the base's frame), with each arrangement's catalogue
     tables (B x LENGTHS x M x 3, or one LENGTHS x M x 3 shared); `payload` (kg, B or one) and gravity's direction
-    in the base's frame (`down`) enter the static load."""
+    in the base's frame (`down`) enter the static load. One arrangement (a row of `sequence`, one length and last)
+    is read as that arrangement at every target: its chain is built once."""
+    targets = np.asarray(targets, dtype=np.float64)
     lengths = np.asarray(lengths)
-    chains = chains_of(sequence, lengths)
-    pe, ae, q = relaxed_reach(chains.fixed, chains.lower, chains.upper, np.asarray(targets, dtype=np.float64))
+    if len(sequence) == 1:
+        chains = Chains(*(np.repeat(a, len(targets), 0) for a in chains_of(sequence, lengths)))
+        lengths, last = np.repeat(lengths, len(targets)), np.repeat(np.asarray(last), len(targets))
+    else:
+        chains = chains_of(sequence, lengths)
+    pe, ae, q = relaxed_reach(chains.fixed, chains.lower, chains.upper, targets)
     rows = np.arange(len(lengths))
     idx = np.minimum(lengths, LENGTHS - 1), np.maximum(np.asarray(last), 0)
     left = tables[idx] if tables.ndim == 3 else tables[rows, idx[0], idx[1]]
