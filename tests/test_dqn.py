@@ -407,6 +407,29 @@ def test_fine_tuning_the_paper_network_keeps_its_form_and_its_catalogue(tmp_path
                         obstacles="centres")
 
 
+def test_warm_start_from_the_universal_network_keeps_its_inputs(tmp_path, hebi11):
+    """`modsyn train --set X --init universal` with no other option: the run takes the network's input forms (its
+    reach and kinematics inputs), starts from its weights, and scores catalogue X; an option asking for another form
+    is refused by name."""
+    shipped, shipped_record = load_network(weights_path("universal"))
+    out = tmp_path / "run"
+    dqn_train.train(hebi11, out, episodes=64, progress=False, init="universal", episodes_per_batch=32,
+                    batch_size=32, validation_pairs=[(hebi11, TASK)], validation_evaluations=2)
+    net, record = load_network(out / "last.pt")
+    for form in ("kinematics", "reach", "statics"):
+        assert getattr(net, form) == getattr(shipped, form) == bool(record["config"][form])
+    assert record["config"]["curriculum_episodes"] == 0
+    start = shipped.state_dict()
+    assert any(not torch.equal(v, start[k]) for k, v in net.state_dict().items())  # it was trained
+    assert all(v.shape == start[k].shape for k, v in net.state_dict().items())  # ... from those weights' form
+    q = registry().heuristic("dqn", weights=str(out / "last.pt")).q_values(Arrangement(hebi11), TASK)
+    valid = Arrangement(hebi11).valid_next()
+    assert np.all(np.isfinite(q[:, valid])) and np.all(np.isneginf(q[:, ~valid]))
+    with pytest.raises(ValueError, match=f"reach={str(shipped.reach).lower()} is the network's form"):
+        dqn_train.train(hebi11, tmp_path / "other", episodes=32, progress=False, init="universal",
+                        reach=not shipped.reach)
+
+
 # -- shipped networks -----------------------------------------------------------------------------------------------
 SHIPPED = sorted(p.stem for p in WEIGHTS.glob("*.pt"))
 

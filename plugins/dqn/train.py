@@ -239,10 +239,11 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             if cfg.kinematics and not init_net.kinematics:
                 init_net = with_kinematics(init_net)
             cfg.kinematics = init_net.kinematics
-            for form in ("reach", "statics"):
-                if getattr(cfg, form) != getattr(init_net, form):
+            for form in ("reach", "statics"):  # inputs the network cannot gain or lose: asked for, they must match
+                if form in overrides and overrides[form] != getattr(init_net, form):
                     raise ValueError(f"--init {cfg.init}: {form}={str(getattr(init_net, form)).lower()} is the "
                                      f"network's form")
+                setattr(cfg, form, getattr(init_net, form))
             config_blob = network_config(cfg)
 
     def new_net():
