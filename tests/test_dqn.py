@@ -294,8 +294,9 @@ def test_resume_after_kill_reaches_the_same_episode_count_and_logs_each_batch_on
 
 @pytest.mark.parametrize("statics", [False, True])
 def test_a_network_with_reach_inputs_trains_resumes_and_stores_each_states_geometry(tmp_path, statics):
-    """reach=true: the replay keeps each stored state's reach inputs, a resumed run reads them back, and they are
-    the inputs `reach_inputs` gives that state (so the search later shows the network what it was trained on)."""
+    """kinematics=true, reach=true: the replay keeps each stored state's geometry inputs, a resumed run reads them
+    back, and they are the inputs `reach.geometry` gives that state (so the search later shows the network what it
+    was trained on)."""
     from modsyn_plugins.dqn import reach
     small = dict(episodes_per_batch=32, kits_per_batch=2, buffer_episodes=4000, validate_every=100000,
                  validation_count=1, validation_evaluations=2, kinematics=True, reach=True, statics=statics)
@@ -314,15 +315,16 @@ def test_a_network_with_reach_inputs_trains_resumes_and_stores_each_states_geome
             kit = store.gather([d["kits"][e]])
             seqs = d["seqs"][e:e + 1].astype(np.int64)
             for t in range(int(d["lengths"][e]) + 1):
-                want = reach.reach_inputs(env.sequence_features(kit, seqs, np.array([t]), 16), np.array([t]),
-                                          np.array([seqs[0, max(t - 1, 0)]]), d["targets"][e:e + 1], none,
-                                          statics)[0]
-                got = d["geometry"][e, t].astype(np.float32)  # stored as float16
-                assert got.shape == want.shape
-                np.testing.assert_allclose(got[[0, 1, 5]], want[[0, 1, 5]], rtol=2e-3, atol=2e-3)
-                if statics:  # the load of the modules so far needs no table (the other one is the tables')
-                    assert got[6] == pytest.approx(want[6], rel=2e-3, abs=2e-3)
-                assert got[3] == pytest.approx(got[0] - got[2], abs=5e-3)
+                want = reach.geometry(env.sequence_features(kit, seqs, np.array([t]), 16), np.array([t]),
+                                      np.array([seqs[0, max(t - 1, 0)]]), d["targets"][e:e + 1], none, True, True,
+                                      statics)[0]
+                got = d["geometry"][e, t]
+                assert got.shape == want.shape == (reach.geometry_width(True, True, statics),)
+                # the chain summary, then the errors and joints (the loads of the modules so far): no table needed
+                k = reach.KINEMATIC
+                same = list(range(k)) + [k, k + 1, k + 5] + ([k + 6] if statics else [])
+                np.testing.assert_allclose(got[same], want[same], rtol=1e-5, atol=1e-5)
+                assert got[k + 3] == pytest.approx(got[k] - got[k + 2], abs=1e-5)
 
 
 def test_resume_refuses_a_crafted_checkpoint(tmp_path):

@@ -50,6 +50,29 @@ def test_chains_from_features_have_the_chains_fk_and_limits():
         np.testing.assert_allclose(tip[0], ch.fk(q), atol=1e-6)  # features are float32
 
 
+def test_the_chain_summary_is_the_chains_shoulder_and_zero_angle_end():
+    """Against `modsyn.chain.Chain`: the shoulder is F[0]'s origin, the end and tool axis are FK at zero angles, and
+    the length past the shoulder sums the offsets of the modules after the first actuator; for prefixes too."""
+    rng, arms = robots(11, 30)
+    for a in arms:
+        for n in range(len(a) + 1):
+            prefix = Arrangement(a.module_set, a.indices[:n])
+            ch = Chain.of(prefix)
+            t = rng.uniform(-0.6, 0.6, (2, 6))
+            got = reach.geometry(features_of(prefix), [n], [a.indices[n - 1] if n else 0], t, None, kinematics=True,
+                                 reach=False)
+            end = ch.fk(np.zeros(ch.n_joints))
+            shoulder = ch.fixed[0][:3, 3]
+            first = next((k for k, m in enumerate(prefix.modules) if m.joint is not None), None)
+            beyond = 0.0 if first is None else sum(np.linalg.norm(m.transform.matrix[:3, 3])
+                                                   for m in prefix.modules[first + 1:])
+            gap = np.linalg.norm(t[:, :3] - shoulder, axis=1)
+            want = np.column_stack([np.tile(shoulder, (2, 1)), np.tile(end[:3, 3], (2, 1)), np.tile(end[:3, 2], (2, 1)),
+                                    gap, np.full(2, beyond), beyond - gap, t[:, 2] - shoulder[2]])
+            assert got.shape == (2, reach.KINEMATIC)
+            np.testing.assert_allclose(got, want, atol=1e-5)
+
+
 def test_relaxed_reach_finds_poses_the_robot_reaches_and_never_beats_the_reach_bound():
     rng, arms = robots(3, 120)
     solved = 0
@@ -153,15 +176,15 @@ def test_stored_geometry_is_the_geometry_of_each_state(statics):
     targets = rng.uniform(-0.6, 0.6, (len(arms), 6))
     targets[:, 3:] /= np.linalg.norm(targets[:, 3:], axis=1, keepdims=True)
     targets = targets.astype(np.float32)  # as a buffer holds them
-    rows = env.episode_geometry(stacked, tables, [a.indices for a in arms], targets, 16, statics)
+    rows = env.episode_geometry(stacked, tables, [a.indices for a in arms], targets, 16, (True, True, statics))
     for a, k, t, got in zip(arms, kits, targets, rows):
         assert len(got) == len(a) + 1
         for n in range(len(a) + 1):
             prefix = Arrangement(a.module_set, a.indices[:n])
             last = np.array([a.indices[n - 1] if n else 0])
-            want = reach.reach_inputs(features_of(prefix), np.array([n]), last, t[None],
-                                      reach.completion_tables(a.module_set), statics)
-            assert want.shape == (1, reach.width(statics))
+            want = reach.geometry(features_of(prefix), np.array([n]), last, t[None],
+                                  reach.completion_tables(a.module_set), True, True, statics)
+            assert want.shape == (1, reach.geometry_width(True, True, statics))
             np.testing.assert_allclose(got[n], want[0], rtol=1e-5, atol=1e-5)
 
 
@@ -188,7 +211,7 @@ def test_one_arrangement_at_many_targets_is_that_arrangement_repeated(statics):
         targets = rng.uniform(-0.6, 0.6, (10, 6))
         targets[:, 3:] /= np.linalg.norm(targets[:, 3:], axis=1, keepdims=True)
         tables, f, last = reach.completion_tables(a.module_set), features_of(a), a.indices[-1]
-        once = reach.reach_inputs(f, [len(a)], [last], targets, tables, statics, payload=0.5)
-        rows = reach.reach_inputs(np.repeat(f, 10, 0), np.full(10, len(a)), np.full(10, last), targets, tables,
-                                  statics, payload=0.5)
+        once = reach.geometry(f, [len(a)], [last], targets, tables, True, True, statics, payload=0.5)
+        rows = reach.geometry(np.repeat(f, 10, 0), np.full(10, len(a)), np.full(10, last), targets, tables, True,
+                              True, statics, payload=0.5)
         np.testing.assert_array_equal(once, rows)

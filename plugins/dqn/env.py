@@ -17,7 +17,7 @@ from modsyn.task import Box, Grid, Target, Task, random_task
 from modsyn.workcell import FAMILIES, generate_workcell
 
 from .features import FEATURES, KitArrays, masks
-from .reach import reach_inputs
+from .reach import geometry as geometry_of
 
 GRID_SIZE = 2 * 125  # the two obstacle channels of modsyn.occupancy, flattened
 
@@ -131,14 +131,15 @@ def episode_task(rng, n_obstacles: int, cfg, pool: WorkcellPool | None = None, w
 
 # -- replay ---------------------------------------------------------------------------------------------------------
 class ReplayBuffer:
-    """Episodes as (kit slot, module sequence, target, obstacle encoding, reached), and with `geometry`, the reach
-    inputs (`reach.reach_inputs`) of each of the episode's states, computed once when it is stored."""
+    """Episodes as (kit slot, module sequence, target, obstacle encoding, reached), and with `geometry` (a width),
+    the geometry inputs (`reach.geometry`) of each of the episode's states, computed once when it is stored (float32:
+    positions to a millimetre's fraction, which float16 would round to a millimetre)."""
 
     def __init__(self, capacity: int, n_max: int, encoding: str = "overlap", geometry: int = 0):
         self.encoding = encoding
         self.KEYS = ("kits", "seqs", "lengths", "targets", "grids", "reach") + (("geometry",) if geometry else ())
         if geometry:
-            self.geometry = np.zeros((capacity, n_max + 1, geometry), dtype=np.float16)
+            self.geometry = np.zeros((capacity, n_max + 1, geometry), dtype=np.float32)
         self.kits = np.zeros(capacity, dtype=np.int64)
         self.seqs = np.full((capacity, n_max), -1, dtype=np.int16)
         self.lengths = np.zeros(capacity, dtype=np.int16)
@@ -176,10 +177,10 @@ class ReplayBuffer:
         self.size, self.head = n, int(d["head"])
 
 
-def episode_geometry(kits: KitArrays, tables: np.ndarray, seqs, targets, n_max: int,
-                     statics: bool = False) -> list[np.ndarray]:
-    """The reach inputs of every state of each episode (lengths 0 .. len(seq)), in one batched call: `kits` and
-    `tables` (E x LENGTHS x M x 2) hold each episode's catalogue, `targets` (E x 6) its target."""
+def episode_geometry(kits: KitArrays, tables, seqs, targets, n_max: int, form: tuple) -> list[np.ndarray]:
+    """The geometry inputs (`reach.geometry` of a network's `form`: kinematics, reach, statics) of every state of each
+    episode (lengths 0 .. len(seq)), in one batched call: `kits` and `tables` (E x LENGTHS x M x 3; None without
+    reach inputs) hold each episode's catalogue, `targets` (E x 6) its target."""
     e = np.concatenate([np.full(len(s) + 1, k) for k, s in enumerate(seqs)])
     t = np.concatenate([np.arange(len(s) + 1) for s in seqs])
     padded = np.full((len(seqs), n_max), -1, dtype=np.int64)
@@ -189,8 +190,8 @@ def episode_geometry(kits: KitArrays, tables: np.ndarray, seqs, targets, n_max: 
     last = padded[e, np.maximum(t - 1, 0)]
     # the targets as the buffer stores them (float32): which least-squares start wins, and so the pose the static
     # loads are taken in, can turn on the last bit
-    x = reach_inputs(sequence_features(rows, padded[e], t, n_max), t, last,
-                     np.asarray(targets, dtype=np.float32)[e], tables[e], statics)
+    x = geometry_of(sequence_features(rows, padded[e], t, n_max), t, last, np.asarray(targets, dtype=np.float32)[e],
+                    None if tables is None else tables[e], *form)
     return np.split(x, np.cumsum([len(s) + 1 for s in seqs])[:-1])
 
 
@@ -216,7 +217,7 @@ class Batch:
     grid: object
     seqs: np.ndarray
     lengths: np.ndarray
-    geometry: object = None  # B x REACH, for a network with reach inputs
+    geometry: object = None  # B x `reach.geometry_width`, for a network with geometry inputs
 
     def q(self, net):
         if net.architecture == "one-hot":
@@ -254,8 +255,9 @@ def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int
 def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, torch,
             encoding: str = "overlap", tables=None) -> list[tuple[int, ...]]:
     """Build one arrangement per (kit, task), all at once, sampling modules from softmax(Q / temperature); a network
-    with reach inputs needs each episode's `reach.completion_tables` (`tables`, B x LENGTHS x M x 2)."""
-    from .network import masked
+    with reach inputs needs each episode's `reach.completion_tables` (`tables`, B x LENGTHS x M x 3)."""
+    from .network import geometry_form, masked
+    form = geometry_form(net)
     B = len(tasks)
     seqs = np.full((B, n_max), -1, dtype=np.int64)
     lengths = np.zeros(B, dtype=np.int64)
@@ -268,10 +270,10 @@ def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, to
             sub = KitArrays(**{f.name: getattr(kits, f.name)[idx] for f in fields(KitArrays)})
             mask = masks(sub, seqs[idx], lengths[idx])[:, :used_width(sub)]
             geometry = None
-            if getattr(net, "reach", False):
-                geometry = reach_inputs(sequence_features(sub, seqs[idx], lengths[idx], n_max), lengths[idx],
-                                        seqs[idx, np.maximum(lengths[idx] - 1, 0)], targets[idx], tables[idx],
-                                        getattr(net, "statics", False))
+            if any(form):
+                geometry = geometry_of(sequence_features(sub, seqs[idx], lengths[idx], n_max), lengths[idx],
+                                       seqs[idx, np.maximum(lengths[idx] - 1, 0)], targets[idx],
+                                       None if tables is None else tables[idx], *form)
             q = make_batch(torch, sub, seqs[idx], lengths[idx], targets[idx], grids[idx], n_max, geometry).q(net)
             logits = masked(q, torch.from_numpy(mask)) / max(temperature, 1e-6)
             choice = torch.distributions.Categorical(logits=logits).sample().numpy()

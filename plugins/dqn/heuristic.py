@@ -44,8 +44,8 @@ from modsyn.interfaces import Configurable, Option
 from modsyn.occupancy import encoding_of
 
 from .features import KitArrays, module_features
-from .reach import DOWN, completion_tables, reach_inputs
-from .network import _torch, load_network, masked
+from .reach import DOWN, completion_tables, geometry
+from .network import _torch, geometry_form, load_network, masked
 
 WEIGHTS = Path(__file__).parent / "weights"
 UNIVERSAL = "universal"
@@ -115,7 +115,8 @@ class LoadedNetwork:
             self.kit_valid = torch.from_numpy(kit.valid)[None]
             self.torque = torch.tensor([float(kit.torque)])
             self.module_features = np.array([module_features(m) for m in module_set.modules])
-            self.tables = completion_tables(module_set) if getattr(net, "reach", False) else None
+            self.form = geometry_form(net)
+            self.tables = completion_tables(module_set) if net.reach else None
         elif config["modules"] != list(module_set.names) or config["n_max"] != module_set.n_max:
             raise ValueError(f"network trained for modules {config['modules']} (n_max {config['n_max']}), not for "
                              f"set {module_set.name} {list(module_set.names)}")
@@ -157,14 +158,14 @@ class LoadedNetwork:
             if self.universal:
                 seq = np.zeros((self.net.n_max, self.module_features.shape[1]), dtype=np.float32)
                 seq[:len(arrangement)] = self.module_features[list(arrangement.indices)]
-                geometry = None
-                if self.tables is not None:  # what the arrangement reaches of each target, in the base's frame
+                inputs = None
+                if any(self.form):  # the arrangement's geometry at each target, in the base's frame
                     n = len(arrangement)
-                    geometry = torch.from_numpy(reach_inputs(
-                        seq[None], [n], [arrangement.indices[-1] if n else 0], self._task[5], self.tables,
-                        self.net.statics, task.payload, self._task[6]))
+                    inputs = torch.from_numpy(geometry(seq[None], [n], [arrangement.indices[-1] if n else 0],
+                                                       self._task[5], self.tables, *self.form, task.payload,
+                                                       self._task[6]))
                 q = self.net.scores(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
-                                    self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g, geometry)
+                                    self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g, inputs)
             else:
                 q = self.net.scores_of(arrangement.indices, frozen)
             if mask:

@@ -20,7 +20,7 @@ from pathlib import Path
 from modsyn.files import atomic_write, json_text
 
 from .features import FEATURES
-from .reach import width as reach_width
+from .reach import KINEMATIC, geometry_width
 
 ARCHITECTURES = ("one-hot", "universal")
 OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}  # Task.occupancy (the paper's), modsyn.occupancy (exact overlap)
@@ -116,50 +116,11 @@ def widen_to_overlap(net):
     return wide
 
 
-KINEMATIC = 13  # the inputs of `chain_summary`
-
-
-def chain_summary(sequence, target):
-    """What the arrangement so far is, as geometry, from its modules' features alone (B x KINEMATIC): the shoulder
-    (the first joint's frame, fixed whatever the angles; the arm's end while it has no joint), the end's position and
-    tool axis at zero angles, and the target against the shoulder: its distance d, the length L of every offset past
-    the shoulder (no angles can carry the tip farther than L from it), the surplus L - d, and its height over the
-    shoulder. A multilayer network can hardly learn this composition of rotations across kits; here it is exact."""
-    torch = _torch()
-    from modsyn.module import KINDS
-    k = len(KINDS)
-    B, L, _ = sequence.shape
-    present = sequence.abs().sum(-1) > 0
-    offset = sequence[..., k:k + 3]
-    z, x = sequence[..., k + 3:k + 6], sequence[..., k + 6:k + 9]
-    rot = torch.stack([x, torch.linalg.cross(z, x), z], dim=-1)  # columns: the output frame's axes
-    eye = torch.eye(3, dtype=sequence.dtype).expand(B, L, 3, 3)
-    rot = torch.where(present[..., None, None], rot, eye)
-    joint = sequence[..., KINDS.index("actuator")] > 0.5
-    used = int(present.any(0).nonzero().max()) + 1 if present.any() else 0  # rows past every arrangement: padding
-    position = torch.zeros(B, 3, dtype=sequence.dtype)
-    frame = torch.eye(3, dtype=sequence.dtype).expand(B, 3, 3)
-    positions = [position]
-    for i in range(used):
-        position = position + (frame @ offset[:, i, :, None]).squeeze(-1)
-        frame = frame @ rot[:, i]
-        positions.append(position)
-    positions = torch.stack(positions, dim=1)  # B x (used + 1) x 3: the frame after 0, 1, ... modules
-    jointed = joint.any(1)
-    first = joint.to(torch.int64).argmax(1)  # the first actuator (0 where there is none)
-    shoulder = torch.where(jointed[:, None], positions[torch.arange(B), (first + 1).clamp(max=used)], position)
-    after = (torch.arange(L)[None, :] > first[:, None]) & jointed[:, None]
-    beyond = (torch.linalg.vector_norm(offset, dim=-1) * after).sum(1)  # offsets past the shoulder
-    gap = torch.linalg.vector_norm(target[:, :3] - shoulder, dim=-1)
-    return torch.cat([shoulder, position, frame[..., 2], torch.stack(
-        [gap, beyond, beyond - gap], dim=1), (target[:, 2] - shoulder[:, 2])[:, None]], dim=1)
-
-
 def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channels: int = 16, grid_shape=(5, 5, 5),
                     kinematics: bool = False, reach: bool = False, statics: bool = False):
-    """`kinematics`: the trunk also reads `chain_summary` (appended after the rest, so `with_kinematics` can add it
-    to a trained network without changing a score); `reach`: and, last, `reach.reach_inputs` of the arrangement at
-    the target (computed by the caller, in numpy: `scores(..., geometry=)`), with `statics` their static loads too."""
+    """`kinematics`, `reach`, `statics`: the trunk also reads the arrangement's geometry at the target
+    (`reach.geometry`, computed by the caller in numpy: `scores(..., geometry=)`), appended after the rest, so
+    `with_kinematics` can add the chain summary to a trained network without changing a score."""
     if statics and not reach:
         raise ValueError("statics=true needs reach=true: the static loads are taken in the least squares' pose")
     torch = _torch()
@@ -177,8 +138,8 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
                 n_conv = self.conv(torch.zeros(1, OBSTACLE_INPUTS["overlap"], *grid_shape)).shape[1]
             # sequence | catalogue mean, max | sums of the sequence's raw features (joints, mass, offsets) | torque
             # check | target | obstacles
-            n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv + (KINEMATIC if kinematics else 0) \
-                + (reach_width(statics) if reach else 0)
+            n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv \
+                + geometry_width(kinematics, reach, statics)
             self.trunk = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
                                        nn.Linear(hidden, hidden), nn.ReLU())
             # Q(s, m) = w . relu(A h(s) + B e(m) + b): a two-layer scorer of (state, candidate), cheap for many m
@@ -188,8 +149,8 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
 
         def forward(self, sequence, kit, kit_valid, torque, target, grid, geometry=None):
             """sequence B x n_max x F (zero rows past the arrangement's end), kit B x M x F, kit_valid B x M,
-            torque B, target B x 6, grid B x 2 x 5 x 5 x 5, geometry B x `reach.width` (`reach.reach_inputs`, for a
-            `reach` network) -> Q B x M (unmasked)."""
+            torque B, target B x 6, grid B x 2 x 5 x 5 x 5, geometry B x `reach.geometry_width` (`reach.geometry`, for a
+            network with geometry inputs) -> Q B x M (unmasked)."""
             return self.scores(sequence, kit, kit_valid, torque, target, self.conv(grid), geometry)
 
         def scores(self, sequence, kit, kit_valid, torque, target, grid_features, geometry=None):
@@ -204,9 +165,7 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             reach = torch.linalg.vector_norm(sequence[..., 5:8], dim=-1).sum(1, keepdim=True)
             parts = [e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.unsqueeze(1).float(),
                      target, grid_features]
-            if self.kinematics:
-                parts.append(chain_summary(sequence, target))
-            if self.reach:
+            if self.kinematics or self.reach:
                 parts.append(geometry)
             x = torch.cat(parts, dim=1)
             h = self.state_to_score(self.trunk(x))
@@ -215,8 +174,14 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
     return UniversalQNetwork()
 
 
+def geometry_form(net) -> tuple[bool, bool, bool]:
+    """(kinematics, reach, statics): the geometry inputs a network reads (`reach.geometry`); none for a one-hot one."""
+    return tuple(bool(getattr(net, form, False)) for form in ("kinematics", "reach", "statics"))
+
+
 def with_kinematics(net):
-    """A copy of a universal network that also reads `chain_summary`, through new trunk inputs whose weights are 0:
+    """A copy of a universal network that also reads the chain summary (`reach.chain_summary`), through new trunk
+    inputs whose weights are 0:
     every score stays as it was, and fine-tuning learns to use them."""
     torch = _torch()
     if net.reach:  # its last inputs are the reach inputs, which the chain summary would have to go before

@@ -1,6 +1,8 @@
-"""What an arrangement can still reach, as inputs of the universal network (`reach=true`): geometry that holds for
-any kit, which a network does not learn to compute across kits (BENCHMARKS.md, "Any kit": the network without it
-ranked complete robots of unseen kits at AUC 0.72, a few steps of least squares at 0.89).
+"""The arrangement's geometry as inputs of the universal network (`geometry`): what holds for any kit, which a
+network does not learn to compute across kits (docs/any-kit.md: the network without it ranked complete robots of
+unseen kits at AUC 0.72, a few steps of least squares at 0.89).
+
+- `chain_summary` (`kinematics=true`): the shoulder, the end at zero angles and the target against them;
 
 - `completion_tables`: per (length, last module), the most offset and the most joints that a completion of the
   arrangement can still append (`modsyn.bounds.Completions`);
@@ -10,7 +12,9 @@ ranked complete robots of unseen kits at AUC 0.72, a few steps of least squares 
 - `static_load`: with `statics`, how near the arm's joints are to their peak torque holding it still in the pose the
   least squares found, with the modules so far and with the least mass a completion must add hung at the tip (the
   joint a light wrist would be overloaded in, which reach alone does not see);
-- `reach_inputs`: these, per (arrangement, target), as the network reads them (`REACH`, + `STATICS`, numbers).
+- `reach_inputs` (`reach=true`): these, per (arrangement, target), as the network reads them (`REACH`, + `STATICS`,
+  numbers);
+- `geometry`: the summary and the reach inputs of a network's form, from one chain built per arrangement.
 
 Everything is read from module feature vectors (`features.py`), never from a module's index or name, so the inputs
 are the same for a permuted or renamed catalogue.
@@ -24,6 +28,7 @@ import numpy as np
 from modsyn.bounds import GRAVITY, Completions
 from modsyn.module import KINDS
 
+KINEMATIC = 13      # the chain summary: shoulder, end, tool axis (3 each), distance, length past, surplus, height
 REACH = 6           # position error, axis error, offset a completion can add, their difference, joints: to add, so far
 LENGTHS = 17        # arrangement lengths 0..16 the tables hold (the universal network's n_max is 16)
 STARTS = 4          # least-squares starts per (arrangement, target): the middle of the limits, then fixed draws
@@ -208,9 +213,29 @@ def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray,
     return pe[rows, best], ae[rows, best], out[rows, best, :J]
 
 
-def width(statics: bool) -> int:
-    """How many numbers `reach_inputs` gives per (arrangement, target)."""
-    return REACH + (STATICS if statics else 0)
+def geometry_width(kinematics: bool, reach: bool, statics: bool = False) -> int:
+    """How many numbers `geometry` gives per (arrangement, target) for a network of that form."""
+    return (KINEMATIC if kinematics else 0) + ((REACH + (STATICS if statics else 0)) if reach else 0)
+
+
+def chain_summary(chains: Chains, sequence, lengths, targets) -> np.ndarray:
+    """B x KINEMATIC: the shoulder (the first joint's frame, fixed whatever the angles; the arm's end while it has no
+    joint), the end's position and tool axis at zero angles, and the target against the shoulder: its distance d,
+    the length L of every offset past the shoulder (no angles carry the tip farther than L from it), the surplus
+    L - d, and its height over the shoulder."""
+    F = chains.fixed
+    end = F[:, 0]
+    for j in range(1, F.shape[1]):
+        end = end @ F[:, j]
+    shoulder = F[:, 0, :3, 3]
+    L = sequence.shape[1]
+    on = np.arange(L)[None, :] < np.asarray(lengths)[:, None]
+    actuator = (sequence[:, :, _ACTUATOR] > 0.5) & on
+    after = (np.arange(L)[None, :] > actuator.argmax(1)[:, None]) & actuator.any(1)[:, None] & on
+    beyond = (np.linalg.norm(sequence[..., _K:_K + 3].astype(np.float64), axis=-1) * after).sum(1)
+    gap = np.linalg.norm(targets[:, :3] - shoulder, axis=1)
+    return np.concatenate([shoulder, end[:, :3, 3], end[:, :3, 2], np.stack([gap, beyond, beyond - gap], 1),
+                           (targets[:, 2] - shoulder[:, 2])[:, None]], 1)
 
 
 def static_load(chains: Chains, q, tip_mass, down=DOWN) -> np.ndarray:
@@ -258,25 +283,36 @@ def completion_tables(module_set, size: int | None = None) -> np.ndarray:
 
 def reach_inputs(sequence, lengths, last, targets, tables, statics: bool = False, payload=0.0,
                  down=DOWN) -> np.ndarray:
-    """B x REACH (+ STATICS with `statics`) network inputs of arrangements (module features B x L x F, `lengths`,
-    index of the last module `last`) at their targets (B x 6, in the base's frame), with each arrangement's catalogue
-    tables (B x LENGTHS x M x 3, or one LENGTHS x M x 3 shared); `payload` (kg, B or one) and gravity's direction
-    in the base's frame (`down`) enter the static load. One arrangement (a row of `sequence`, one length and last)
-    is read as that arrangement at every target: its chain is built once."""
+    """B x REACH (+ STATICS with `statics`): `geometry` of a network with reach inputs and no chain summary."""
+    return geometry(sequence, lengths, last, targets, tables, False, True, statics, payload, down)
+
+
+def geometry(sequence, lengths, last, targets, tables, kinematics: bool = False, reach: bool = True,
+             statics: bool = False, payload=0.0, down=DOWN) -> np.ndarray:
+    """B x `geometry_width`: [chain summary (`kinematics`) | reach inputs (`reach`) | static loads (`statics`)] of
+    arrangements (module features B x L x F, `lengths`, index of the last module `last`) at their targets (B x 6, in
+    the base's frame). `tables`: each arrangement's catalogue tables (B x LENGTHS x M x 3, or one LENGTHS x M x 3
+    shared; reach inputs only); `payload` (kg, B or one) and gravity's direction in the base's frame (`down`) enter
+    the static loads. One arrangement (a row of `sequence`, one length and last) is read as that arrangement at
+    every target: its chain is built once."""
     targets = np.asarray(targets, dtype=np.float64)
     lengths = np.asarray(lengths)
     if len(sequence) == 1:
         chains = Chains(*(np.repeat(a, len(targets), 0) for a in chains_of(sequence, lengths)))
+        sequence = np.repeat(sequence, len(targets), 0)
         lengths, last = np.repeat(lengths, len(targets)), np.repeat(np.asarray(last), len(targets))
     else:
         chains = chains_of(sequence, lengths)
-    pe, ae, q = relaxed_reach(chains.fixed, chains.lower, chains.upper, targets)
-    rows = np.arange(len(lengths))
-    idx = np.minimum(lengths, LENGTHS - 1), np.maximum(np.asarray(last), 0)
-    left = tables[idx] if tables.ndim == 3 else tables[rows, idx[0], idx[1]]
-    x = [pe, ae, left[:, 0], pe - left[:, 0], left[:, 1] / JOINT_SCALE, chains.joints / JOINT_SCALE]
-    if statics:
-        payload = np.broadcast_to(np.asarray(payload, dtype=np.float64), lengths.shape)
-        x += [np.minimum(static_load(chains, q, payload, down), MAX_LOAD),
-              np.minimum(static_load(chains, q, payload + left[:, 2], down), MAX_LOAD)]
-    return np.stack(x, 1).astype(np.float32)
+    x = [chain_summary(chains, sequence, lengths, targets)] if kinematics else []
+    if reach:
+        pe, ae, q = relaxed_reach(chains.fixed, chains.lower, chains.upper, targets)
+        rows = np.arange(len(lengths))
+        idx = np.minimum(lengths, LENGTHS - 1), np.maximum(np.asarray(last), 0)
+        left = tables[idx] if tables.ndim == 3 else tables[rows, idx[0], idx[1]]
+        x.append(np.stack([pe, ae, left[:, 0], pe - left[:, 0], left[:, 1] / JOINT_SCALE, chains.joints / JOINT_SCALE],
+                          1))
+        if statics:
+            payload = np.broadcast_to(np.asarray(payload, dtype=np.float64), lengths.shape)
+            x.append(np.stack([np.minimum(static_load(chains, q, payload, down), MAX_LOAD),
+                               np.minimum(static_load(chains, q, payload + left[:, 2], down), MAX_LOAD)], 1))
+    return np.concatenate(x, 1).astype(np.float32) if x else np.zeros((len(targets), 0), dtype=np.float32)

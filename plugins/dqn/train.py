@@ -37,8 +37,7 @@ from modsyn.task import random_task
 
 from . import env
 from .features import KitArrays, masks
-from .reach import completion_tables
-from .reach import width as reach_width
+from .reach import completion_tables, geometry_width
 
 
 @dataclass
@@ -253,8 +252,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         net.load_state_dict(init_net.state_dict())
     target_net.load_state_dict(net.state_dict())
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
-    buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles,
-                              geometry=reach_width(cfg.statics) if cfg.reach else 0)
+    form = (cfg.kinematics, cfg.reach, cfg.statics)
+    buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles, geometry=geometry_width(*form))
     pool = env.WorkcellPool(cfg.workcell_pool, encoding=cfg.obstacles) if cfg.workcell_share > 0 else None
     batches_alive = cfg.buffer_episodes // cfg.episodes_per_batch + 2
     store = env.KitStore(batches_alive * cfg.kits_per_batch, cfg.max_modules)
@@ -384,10 +383,11 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             episodes += [(k, g_task, 1.0) for g_task in env.hindsight_tasks(
                 robot, tasks[k], feasible, q, rng, cfg, n_obstacles, "torque" in ms.checks, pool, workcells)]
         geometry = [None] * len(episodes)
-        if cfg.reach:
+        if any(form):
             ks = np.array([k for k, _, _ in episodes])
-            geometry = env.episode_geometry(store.gather(kit_slots[ks]), tables[ks], [seqs[k] for k in ks],
-                                            [g.target_array[0] for _, g, _ in episodes], cfg.n_max, cfg.statics)
+            geometry = env.episode_geometry(store.gather(kit_slots[ks]), None if tables is None else tables[ks],
+                                            [seqs[k] for k in ks], [g.target_array[0] for _, g, _ in episodes],
+                                            cfg.n_max, form)
         for (k, task, terminal), g in zip(episodes, geometry):
             buffer.add(kit_slots[k], seqs[k], task, terminal, g)
         stats["episodes"] += len(seqs)
@@ -404,7 +404,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 last_step = t == L - 1
                 reward = -scale * kits.penalty[np.arange(len(e)), action] + np.where(last_step, buffer.reach[e], 0.0)
                 targets, grids = buffer.targets[e], buffer.grids[e]
-                here, after = (buffer.geometry[e, t], buffer.geometry[e, t + 1]) if cfg.reach else (None, None)
+                here, after = (buffer.geometry[e, t], buffer.geometry[e, t + 1]) if any(form) else (None, None)
                 q = env.make_batch(torch, kits, seq, t, targets, grids, cfg.n_max, here).q(net)
                 q_sa = q.gather(1, torch.from_numpy(action)[:, None]).squeeze(1)
                 with torch.no_grad():
