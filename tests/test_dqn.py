@@ -307,6 +307,7 @@ def test_a_network_with_reach_inputs_trains_resumes_and_stores_each_states_geome
     net, record = load_network(out / "best.pt")
     assert net.reach and net.kinematics and record["config"]["reach"]
     assert net.statics == statics == record["config"]["statics"]
+    assert record["dives"] is False  # validated under Algorithm 1 (the default), so its file asks for no dives
     with np.load(out / "buffer.npz") as d:
         store = env.KitStore(len(d["kit_valid"]), d["kit_valid"].shape[1])
         store.load(d)
@@ -411,8 +412,8 @@ def test_fine_tuning_the_paper_network_keeps_its_form_and_its_catalogue(tmp_path
 
 def test_warm_start_from_the_universal_network_keeps_its_inputs(tmp_path, hebi11):
     """`modsyn train --set X --init universal` with no other option: the run takes the network's input forms (its
-    reach and kinematics inputs), starts from its weights, and scores catalogue X; an option asking for another form
-    is refused by name."""
+    reach and kinematics inputs) and its search (dives), starts from its weights, and scores catalogue X; an option
+    asking for another form is refused by name."""
     shipped, shipped_record = load_network(weights_path("universal"))
     out = tmp_path / "run"
     dqn_train.train(hebi11, out, episodes=64, progress=False, init="universal", episodes_per_batch=32,
@@ -421,6 +422,10 @@ def test_warm_start_from_the_universal_network_keeps_its_inputs(tmp_path, hebi11
     for form in ("kinematics", "reach", "statics"):
         assert getattr(net, form) == getattr(shipped, form) == bool(record["config"][form])
     assert record["config"]["curriculum_episodes"] == 0
+    # judged under the search the network ships with, and its file asks for that search
+    assert shipped_record["dives"] is True
+    assert record["config"]["validation_dives"] is True and record["dives"] is True
+    assert registry().heuristic("dqn", weights=str(out / "last.pt")).wants_dives(hebi11, TASK)
     start = shipped.state_dict()
     assert any(not torch.equal(v, start[k]) for k, v in net.state_dict().items())  # it was trained
     assert all(v.shape == start[k].shape for k, v in net.state_dict().items())  # ... from those weights' form

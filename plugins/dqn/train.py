@@ -219,6 +219,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     init_net = None
     if cfg.init:
         init_net, init_record = load_network(_resolve(cfg.init))
+        if "validation_dives" not in overrides:  # fine-tuning is judged under the search the network ships with
+            cfg.validation_dives = init_record.get("dives", False) is True
         if init_net.architecture == "one-hot":
             # the paper's network of one catalogue: fine-tuned on it alone, reading obstacles by exact overlap (a
             # `centres` network is widened first, so it starts from the scores it had)
@@ -288,8 +290,9 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         evaluate = LocalEvaluator(reg, cfg.seed)
 
     def checkpoint(path, tensors_extra=None, record_extra=None):
+        # the file asks for the search the checkpoints were compared under (`AsksProbe.wants_dives`)
         save_checkpoint(path, {"state_dict": net.state_dict(), **(tensors_extra or {})}, config_blob,
-                        {"stats": stats, **(record_extra or {})})
+                        {"stats": stats, "dives": cfg.validation_dives, **(record_extra or {})})
 
     def save_last():
         tmp = out / "buffer.tmp.npz"
