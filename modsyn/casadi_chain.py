@@ -84,7 +84,7 @@ def _unpack(P, j_max: int, n_boxes: int):
     return F, target, lb, ub, w_axis, radius, active, boxes
 
 
-def _forward(q, F, j_max):
+def forward(q, F, j_max):
     """Body frames (R, t) in the world, for body 0..J, and the tip (R, t)."""
     R, t = F[0]
     frames = [(ca.SX.eye(3), ca.SX.zeros(3))]
@@ -100,7 +100,7 @@ def _forward(q, F, j_max):
 
 
 def _pose_residual(q, F, target, w_axis, j_max):
-    frames, (R, t) = _forward(q, F, j_max)
+    frames, (R, t) = forward(q, F, j_max)
     n = R[:, 2]
     return ca.vertcat(t - target[:3], w_axis * (n - target[3:6]), target[9] * (R[:, 0] - target[6:9])), frames, (R, t)
 
@@ -174,7 +174,7 @@ def fk_function(j_max: int) -> ca.Function:
     q = ca.SX.sym("q", j_max)
     Fp = ca.SX.sym("F", 12 * (j_max + 1))
     F = [(ca.reshape(Fp[12 * i:12 * i + 9], 3, 3), Fp[12 * i + 9:12 * i + 12]) for i in range(j_max + 1)]
-    _, (R, t) = _forward(q, F, j_max)
+    _, (R, t) = forward(q, F, j_max)
     return ca.Function(f"fk_j{j_max}", [q, Fp], [t, R[:, 2], R])
 
 

@@ -21,6 +21,7 @@ are the same for a permuted or renamed catalogue.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -133,6 +134,7 @@ def _bucket(J: int) -> int:
     return next(b for b in (2, 4, 6, 8, 12, 16, J) if b >= J)
 
 
+@lru_cache(maxsize=None)
 def _descent(j_max: int):
     """The damped least squares of `relaxed_reach` (its `ITERATIONS` steps, then the errors) as one compiled CasADi
     function of columns [q0 (J); F (12 (J+1), `modsyn.casadi_chain`'s layout); target (6); lower (J); upper (J)]
@@ -140,33 +142,28 @@ def _descent(j_max: int):
     import casadi as ca
 
     from modsyn import casadi_chain as cc
-    key = ("relaxed-reach", j_max)
-    if key not in cc._cache:
-        x = ca.SX.sym("x", j_max + 12 * (j_max + 1) + 6 + 2 * j_max)
-        q, o = x[:j_max], j_max
-        F = [(ca.reshape(x[o + 12 * i:o + 12 * i + 9], 3, 3), x[o + 12 * i + 9:o + 12 * i + 12])
-             for i in range(j_max + 1)]
-        o += 12 * (j_max + 1)
-        p_t, n_t = x[o:o + 3], x[o + 3:o + 6]
-        lo, hi = x[o + 6:o + 6 + j_max], x[o + 6 + j_max:o + 6 + 2 * j_max]
-
-        for _ in range(ITERATIONS):
-            bodies, (R, p) = cc._forward(q, F, j_max)
-            n = R[:, 2]
-            residual = ca.vertcat(p - p_t, AXIS_WEIGHT * (n - n_t))
-            # joint j turns body j+1 about its z axis, through its origin
-            jac = ca.horzcat(*[ca.vertcat(ca.cross(z, p - o), AXIS_WEIGHT * ca.cross(z, n))
-                               for z, o in ((Rb[:, 2], tb) for Rb, tb in bodies[1:])])
-            step = _cholesky_solve(jac @ jac.T + DAMPING * ca.SX.eye(6), residual)
-            dq = -(jac.T @ step)
-            q = ca.fmin(ca.fmax(q + ca.fmin(ca.fmax(dq, -MAX_STEP), MAX_STEP), lo), hi)
-        _, (R, p) = cc._forward(q, F, j_max)
+    x = ca.SX.sym("x", j_max + 12 * (j_max + 1) + 6 + 2 * j_max)
+    q, o = x[:j_max], j_max
+    F = [(ca.reshape(x[o + 12 * i:o + 12 * i + 9], 3, 3), x[o + 12 * i + 9:o + 12 * i + 12]) for i in range(j_max + 1)]
+    o += 12 * (j_max + 1)
+    p_t, n_t = x[o:o + 3], x[o + 3:o + 6]
+    lo, hi = x[o + 6:o + 6 + j_max], x[o + 6 + j_max:o + 6 + 2 * j_max]
+    for _ in range(ITERATIONS):
+        bodies, (R, p) = cc.forward(q, F, j_max)
         n = R[:, 2]
-        f = ca.Function(f"relaxed_reach_j{j_max}_i{ITERATIONS}", [x],
-                        [ca.vertcat(q, ca.norm_2(p - p_t), 1.0 - ca.dot(n, n_t))])
-        # -O1: twice as fast as -O0 here, for 2-4 s of compiling once per machine
-        cc._cache[key] = cc.compiled(f, optimize=True)
-    return cc._cache[key]
+        residual = ca.vertcat(p - p_t, AXIS_WEIGHT * (n - n_t))
+        # joint j turns body j+1 about its z axis, through its origin
+        jac = ca.horzcat(*[ca.vertcat(ca.cross(Rb[:, 2], p - tb), AXIS_WEIGHT * ca.cross(Rb[:, 2], n))
+                           for Rb, tb in bodies[1:]])
+        step = _cholesky_solve(jac @ jac.T + DAMPING * ca.SX.eye(6), residual)
+        dq = -(jac.T @ step)
+        q = ca.fmin(ca.fmax(q + ca.fmin(ca.fmax(dq, -MAX_STEP), MAX_STEP), lo), hi)
+    _, (R, p) = cc.forward(q, F, j_max)
+    n = R[:, 2]
+    f = ca.Function(f"relaxed_reach_j{j_max}_i{ITERATIONS}", [x],
+                    [ca.vertcat(q, ca.norm_2(p - p_t), 1.0 - ca.dot(n, n_t))])
+    # -O1: twice as fast as -O0 here, for 2-4 s of compiling once per machine
+    return cc.compiled(f, optimize=True)
 
 
 def _cholesky_solve(A, b):
@@ -239,13 +236,14 @@ def chain_summary(chains: Chains, sequence, lengths, targets) -> np.ndarray:
 
 
 def static_load(chains: Chains, q, tip_mass, down=DOWN) -> np.ndarray:
-    """max_j |tau_j| / peak_j (B): the static torque of each joint holding the chains still at angles q (B x J)
-    against gravity (`down`, a unit vector in the base's frame, times 9.81) with `tip_mass` (B, kg) at the tip, over
-    its actuator's peak torque. tau_j = z_j . ((S_j - M_j o_j) x g), with M_j and S_j the mass and first moment of
-    everything past joint j (`Chain`'s bodies j+1 .. n and the tip mass)."""
+    """max_j |tau_j| / peak_j (B, or K x B for K tip masses K x B): the static torque of each joint holding the
+    chains still at angles q (B x J) against gravity (`down`, a unit vector in the base's frame, times 9.81) with
+    `tip_mass` (kg) at the tip, over its actuator's peak torque. tau_j = z_j . ((S_j - M_j o_j) x g), with M_j and
+    S_j the mass and first moment of everything past joint j (`Chain`'s bodies j+1 .. n and the tip mass)."""
     B, J = q.shape
+    tip_mass = np.asarray(tip_mass, dtype=np.float64)
     if not J:
-        return np.zeros(B)
+        return np.zeros(tip_mass.shape)
     tip, frames, bodies = _tip_and_axes(chains.fixed, q, bodies=True)
     rows = np.arange(B)[:, None]
     world = (bodies[rows, chains.body, :3, :3] @ chains.com[..., None])[..., 0] + bodies[rows, chains.body, :3, 3]
@@ -253,15 +251,16 @@ def static_load(chains: Chains, q, tip_mass, down=DOWN) -> np.ndarray:
     moment = np.zeros((B, J + 1, 3))
     np.add.at(mass, (rows, chains.body), chains.mass)
     np.add.at(moment, (rows, chains.body), chains.mass[..., None] * world)
-    last = (np.arange(B), chains.joints)
-    mass[last] += tip_mass
-    moment[last] += np.asarray(tip_mass)[:, None] * tip[:, :3, 3]
-    # what joint j holds: bodies j+1 .. J (a padded joint has nothing past it but a zero mass)
+    # what joint j holds: bodies j+1 .. J (a padded joint has nothing past it but a zero mass), and the tip mass,
+    # which is past every joint of the chain
     M = np.cumsum(mass[:, ::-1], 1)[:, ::-1][:, 1:]
     S = np.cumsum(moment[:, ::-1], 1)[:, ::-1][:, 1:]
+    past = np.arange(J)[None, :] < chains.joints[:, None]
+    M = M + tip_mass[..., None] * past
+    S = S + (tip_mass[..., None] * past)[..., None] * tip[:, None, :3, 3]
     z, o = frames[:, :, :3, 2], frames[:, :, :3, 3]
     tau = (z * _cross(S - M[..., None] * o, GRAVITY * np.broadcast_to(down, S.shape))).sum(-1)
-    return (np.abs(tau) / chains.peak).max(1)
+    return (np.abs(tau) / chains.peak).max(-1)
 
 
 def completion_tables(module_set, size: int | None = None) -> np.ndarray:
@@ -313,6 +312,5 @@ def geometry(sequence, lengths, last, targets, tables, kinematics: bool = False,
                           1))
         if statics:
             payload = np.broadcast_to(np.asarray(payload, dtype=np.float64), lengths.shape)
-            x.append(np.stack([np.minimum(static_load(chains, q, payload, down), MAX_LOAD),
-                               np.minimum(static_load(chains, q, payload + left[:, 2], down), MAX_LOAD)], 1))
+            x.append(np.minimum(static_load(chains, q, np.stack([payload, payload + left[:, 2]]), down), MAX_LOAD).T)
     return np.concatenate(x, 1).astype(np.float32) if x else np.zeros((len(targets), 0), dtype=np.float32)
