@@ -191,8 +191,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     from tqdm import tqdm
 
     from .heuristic import COMBINE, DQNHeuristic, _resolve
-    from .network import (OBSTACLE_INPUTS, _torch, load_checkpoint, load_network, masked, network_from_config,
-                          save_checkpoint, widen_to_overlap, with_kinematics)
+    from .network import (OBSTACLE_INPUTS, _torch, geometry_form, load_checkpoint, load_network, masked,
+                          network_from_config, save_checkpoint, widen_to_overlap, with_kinematics)
     torch = _torch()  # on one thread
 
     reg = registry()
@@ -254,7 +254,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         net.load_state_dict(init_net.state_dict())
     target_net.load_state_dict(net.state_dict())
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
-    form = (cfg.kinematics, cfg.reach, cfg.statics)
+    form = geometry_form(net)  # the geometry inputs, in `reach.geometry`'s order
     buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles, geometry=geometry_width(*form))
     pool = env.WorkcellPool(cfg.workcell_pool, encoding=cfg.obstacles) if cfg.workcell_share > 0 else None
     batches_alive = cfg.buffer_episodes // cfg.episodes_per_batch + 2
