@@ -72,7 +72,9 @@ KIT_RANGES = {
     "bases": (1, 3), "actuators": (1, 4), "links": (1, 10), "brackets": (0, 4), "tools": (1, 2),
     "link_length": (0.06, 0.60), "tool_mass": (0.05, 1.0), "tool_length": (0.02, 0.20),
     "actuator_mass": (0.2, 1.6), "actuator_torque": (3.0, 80.0), "actuator_height": (0.025, 0.10),
+    "pedestal_height": (0.05, 0.30),
 }
+TORQUE_SHARE = 1 / 3  # of the kits that declare torque checks
 MOUNTS = {"up": (0.0, 0.0, 0.0), "side": (0.0, math.pi / 2, 0.0), "down": (math.pi, 0.0, 0.0)}
 
 
@@ -123,10 +125,14 @@ def _generic_bracket(rng, name: str) -> Module:
                   (0, y / 2, z / 2), (i, i, i, 0, 0, 0), None, (body,), "generic elbow bracket")
 
 
-def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX) -> ModuleSet:
+def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, torque_share: float = TORQUE_SHARE,
+               pedestals: float = 0.0) -> ModuleSet:
     """A random catalogue: 1-3 mounts, 1-4 actuator types, 1-10 links, 0-4 brackets, 1-2 tools (`KIT_RANGES`), each
-    part HEBI's own or made up (half the kits are all-HEBI; the other half mix both styles part by part). A third of
-    the kits declare torque checks; the others have their actuators' torques but do not ask for the check."""
+    part HEBI's own or made up (half the kits are all-HEBI; the other half mix both styles part by part).
+    `torque_share` of the kits (a third) declare torque checks; the others have their actuators' torques but do not
+    ask for the check. `pedestals`: the share of made-up mounts that stand on a pedestal (`pedestal_height`), so
+    the first joint sits above the world origin. With the defaults a seed draws the same kits as before either
+    option existed."""
     all_hebi = rng.random() < 0.5
 
     def hebi_style() -> bool:
@@ -135,9 +141,16 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX) 
     modules: list[Module] = []
     for k, mount in enumerate(rng.choice(list(MOUNTS), size=_count(rng, "bases"), replace=False)):
         rpy = MOUNTS[str(mount)]
-        if not hebi_style():  # a pedestal, possibly tilted
+        height = 0.0
+        if not hebi_style():  # a mount, possibly tilted, possibly on a pedestal
             rpy = tuple(float(a) for a in np.asarray(rpy) + rng.normal(0, 0.2, 3))
-        modules.append(hebi.base(f"base-{k}", rpy, "random mount"))
+            if pedestals and rng.random() < pedestals:
+                height = round(_uniform(rng, "pedestal_height"), 3)
+        if height:
+            modules.append(Module(f"base-{k}", "base", (), hebi.MOUNT, Origin((0.0, 0.0, height), rpy),
+                                  description=f"random mount on a {height} m pedestal"))
+        else:
+            modules.append(hebi.base(f"base-{k}", rpy, "random mount"))
     hebi_types = list(rng.permutation(list(hebi.ACTUATORS)))
     for k in range(_count(rng, "actuators")):
         if hebi_style() and hebi_types:
@@ -162,7 +175,7 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX) 
         modules.append(hebi.tool(f"tool-{k}", round(_uniform(rng, "tool_mass"), 3),
                                  round(_uniform(rng, "tool_length"), 3)))
     order = rng.permutation(len(modules))  # catalogue order carries no meaning
-    torque = rng.random() < 1 / 3
+    torque = rng.random() < torque_share
     description = "random kit (modsyn.synthetic.random_kit)" + ("; torque limits checked" if torque else "")
     return ModuleSet(name, [modules[i] for i in order], n_max, description, checks=("torque",) if torque else ())
 

@@ -32,7 +32,7 @@ from modsyn.files import atomic_write, json_text
 from modsyn.registry import registry
 from modsyn.robot import Robot
 from modsyn.search import Budget, search
-from modsyn.synthetic import random_kit
+from modsyn.synthetic import TORQUE_SHARE, random_kit
 from modsyn.task import random_task
 
 from . import env
@@ -49,6 +49,8 @@ class Config:
     seed: int = 0
     episodes_per_batch: int = 64     # stepped and evaluated together
     kits_per_batch: int = 8          # catalogues drawn per batch (episodes pick one each)
+    kit_torque_share: float = TORQUE_SHARE  # training kits that check torque limits (validation kits: the default)
+    kit_pedestals: float = 0.0       # training kits' made-up mounts on a pedestal (`random_kit`)
     ik_restarts: int = 8             # restarts per training target
     buffer_episodes: int = 100_000   # replay buffer size (episodes; each holds up to n_max transitions)
     batch_size: int = 256
@@ -346,7 +348,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         temperature = cfg.temperature_start * (cfg.temperature_end / cfg.temperature_start) ** frac
 
         # 1. act: catalogues, one arrangement per random task, some of them random robots of a random joint count
-        batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}") for k in range(cfg.kits_per_batch)]
+        batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}", torque_share=cfg.kit_torque_share,
+                                          pedestals=cfg.kit_pedestals) for k in range(cfg.kits_per_batch)]
         slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules)) for ms in batch_sets]
         which = rng.integers(0, len(batch_sets), cfg.episodes_per_batch)
         kit_slots = np.array([slots[k] for k in which])
