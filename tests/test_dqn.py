@@ -29,7 +29,7 @@ from modsyn_plugins.dqn import env
 from modsyn_plugins.dqn import train as dqn_train
 from modsyn_plugins.dqn.features import FEATURES, KitArrays, masks, module_features
 from modsyn_plugins.dqn.heuristic import WEIGHTS, DQNHeuristic, weights_path
-from modsyn_plugins.dqn.reach import completion_tables
+from modsyn_plugins.dqn.reach import completion_tables, geometry
 from modsyn_plugins.dqn.network import (build_network, build_universal, load_checkpoint, load_network,
                                         save_checkpoint, widen_to_overlap)
 
@@ -159,6 +159,35 @@ def test_universal_network_takes_a_kit_of_unseen_kind_counts():
             q = h.q_values(a, TASK)
             assert q.shape == (2, len(ms))
             assert np.all(np.isneginf(q[:, ~a.valid_next()])) and np.all(np.isfinite(q[:, a.valid_next()]))
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_search_scores_equal_the_training_forward_pass(form):
+    """The search scores one arrangement at all of a task's targets with the catalogue's part and the shared inputs
+    of the first layer computed once; training feeds every row in full. Same Q-values."""
+    rng = np.random.default_rng(6)
+    ms = random_kit(rng, "k")
+    h = universal_heuristic(ms, 3, form)
+    task = random_task(rng, 5, 6)
+    loaded = h.network(ms, task)
+    local = task.in_base_frame()
+    kit = KitArrays.of(ms, 0.0, 0.0)
+    grid = torch.from_numpy(np.array(encoding_of(local, kind="overlap")))[None].expand(5, -1, -1, -1, -1)
+    for _ in range(6):
+        a = random_prefix(ms, rng)
+        seq = np.zeros((16, kit.features.shape[1]), dtype=np.float32)
+        seq[:len(a)] = loaded.module_features[list(a.indices)]
+        geo = None
+        if any(loaded.form):
+            geo = torch.from_numpy(geometry(np.repeat(seq[None], 5, 0), [len(a)] * 5,
+                                            [a.indices[-1] if len(a) else 0] * 5, local.target_array,
+                                            loaded.tables, *loaded.form, task.payload))
+        with torch.no_grad():
+            full = loaded.net(torch.from_numpy(seq)[None].expand(5, -1, -1),
+                              torch.from_numpy(kit.features)[None].expand(5, -1, -1),
+                              torch.from_numpy(kit.valid)[None].expand(5, -1), torch.ones(5) * float(kit.torque),
+                              torch.from_numpy(local.target_array.astype(np.float32)), grid, geo).numpy()
+        np.testing.assert_allclose(loaded.q_values(a, task, mask=False), full, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("form", FORMS)

@@ -99,6 +99,7 @@ class LoadedNetwork:
         # (task, parameter versions, targets, grid features, frozen head, targets in the base frame as numpy) of the
         # last task scored
         self._task = None
+        self._kit_part = None  # (parameter versions, the network's catalogue part)
         params = list(net.parameters())
         self._first, self._last = params[0], params[-1]
         self.combine = config.get("combine", "sum")
@@ -148,6 +149,13 @@ class LoadedNetwork:
         self._task = (task, version, t, g, frozen, local.target_array, down)
         return t, g, frozen
 
+    def _catalogue(self):
+        """The network's catalogue part (`catalogue`), computed once per parameter version (see `_task_inputs`)."""
+        version = (self._first._version, self._last._version)
+        if self._kit_part is None or self._kit_part[0] != version:
+            self._kit_part = (version, self.net.catalogue(self.kit, self.kit_valid))
+        return self._kit_part[1]
+
     def q_values(self, arrangement, task, mask: bool = True) -> np.ndarray:
         """Q-values (N_T x N_m) of appending each module to `arrangement`, one row per target; invalid modules at
         -inf unless `mask` is false (a caller that reads valid modules only need not pay for the mask)."""
@@ -164,8 +172,8 @@ class LoadedNetwork:
                     inputs = torch.from_numpy(geometry(seq[None], [n], [arrangement.indices[-1] if n else 0],
                                                        self._task[5], self.tables, *self.form, task.payload,
                                                        self._task[6]))
-                q = self.net.scores(torch.from_numpy(seq)[None].expand(nt, -1, -1), self.kit.expand(nt, -1, -1),
-                                    self.kit_valid.expand(nt, -1), self.torque.expand(nt), t, g, inputs)
+                q = self.net.scores(torch.from_numpy(seq)[None], None, None, self.torque, t, g[:1], inputs,
+                                    self._catalogue())
             else:
                 q = self.net.scores_of(arrangement.indices, frozen)
             if mask:

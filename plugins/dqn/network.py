@@ -153,23 +153,39 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             network with geometry inputs) -> Q B x M (unmasked)."""
             return self.scores(sequence, kit, kit_valid, torque, target, self.conv(grid), geometry)
 
-        def scores(self, sequence, kit, kit_valid, torque, target, grid_features, geometry=None):
-            """`forward` from the grid's convolution features (`conv`), which one task shares across every call."""
+        def catalogue(self, kit, kit_valid):
+            """What the scores take from the catalogue alone (B x M x F, B x M): its modules' embeddings, their mean
+            and max over the valid modules, and each module's part of the scorer. One search scores one catalogue at
+            every node, so it computes these once (B = 1)."""
             e_kit = self.encode(kit)
             valid = kit_valid.unsqueeze(-1).to(e_kit.dtype)
             count = valid.sum(1).clamp(min=1.0)
             kit_mean = (e_kit * valid).sum(1) / count
             kit_max = torch.where(valid > 0, e_kit, torch.full_like(e_kit, -1e4)).max(1).values
+            return kit_mean, kit_max, self.module_to_score(e_kit)
+
+        def scores(self, sequence, kit, kit_valid, torque, target, grid_features, geometry=None, catalogue=None):
+            """`forward` from the grid's convolution features (`conv`), which one task shares across every call.
+            `catalogue`: `catalogue(kit, kit_valid)` computed before (kit and kit_valid are then unused). The
+            sequence, torque and catalogue may have one row for all B targets: one arrangement at many targets."""
+            kit_mean, kit_max, module_scores = catalogue if catalogue is not None else self.catalogue(kit, kit_valid)
             present = (sequence.abs().sum(-1, keepdim=True) > 0).to(sequence.dtype)
             e_seq = self.encode(sequence) * present
             reach = torch.linalg.vector_norm(sequence[..., 5:8], dim=-1).sum(1, keepdim=True)
-            parts = [e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.unsqueeze(1).float(),
-                     target, grid_features]
-            if self.kinematics or self.reach:
-                parts.append(geometry)
-            x = torch.cat(parts, dim=1)
-            h = self.state_to_score(self.trunk(x))
-            return self.score(torch.relu(h.unsqueeze(1) + self.module_to_score(e_kit))).squeeze(-1)
+            parts = [e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.reshape(-1, 1).float(),
+                     target, grid_features] + ([geometry] if self.kinematics or self.reach else [])
+            rows = target.shape[0]
+            first = self.trunk[0]
+            if rows > 1 and all(len(p) == 1 for i, p in enumerate(parts) if i not in (6, 8)):
+                # one arrangement in one scene at many targets: the first layer reads the shared inputs once
+                y, col = first.bias, 0
+                for p in parts:
+                    y = y + p @ first.weight[:, col:col + p.shape[1]].T
+                    col += p.shape[1]
+            else:
+                y = first(torch.cat([p.expand(rows, -1) for p in parts], dim=1))
+            h = self.state_to_score(self.trunk[1:](y))
+            return self.score(torch.relu(h.unsqueeze(1) + module_scores)).squeeze(-1)
 
     return UniversalQNetwork()
 

@@ -166,6 +166,12 @@ def _descent(j_max: int):
     return cc.compiled(f, optimize=True)
 
 
+@lru_cache(maxsize=64)
+def _mapped(j_max: int, columns: int):
+    """`_descent(j_max)` over that many columns (a search asks for the same count at every node)."""
+    return _descent(j_max).map(columns)
+
+
 def _cholesky_solve(A, b):
     """A^-1 b for a symmetric positive definite SX matrix, by Cholesky: a tenth of the code `ca.solve`'s QR
     generates for it."""
@@ -203,7 +209,7 @@ def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray,
     q0[:, :, :J] = lower[:, None] + _FRACTIONS[None, :, :J] * (upper - lower)[:, None]
     columns = np.concatenate([q0, np.repeat(np.concatenate([packed, targets[:, :6], lo, hi], 1)[:, None], S, 1)],
                              2).reshape(B * S, -1)
-    out = np.asarray(_descent(jm).map(B * S)(columns.T)).T.reshape(B, S, jm + 2)
+    out = np.asarray(_mapped(jm, B * S)(columns.T)).T.reshape(B, S, jm + 2)
     pe, ae = out[..., jm], out[..., jm + 1]
     best = (pe + AXIS_WEIGHT * ae).argmin(1)
     rows = np.arange(B)
