@@ -419,3 +419,26 @@ def test_synthetic_catalogue_sizes():
         assert len(set(ms.names)) == n
     with pytest.raises(ValueError, match="more than 16 module types"):
         synthetic(16)
+
+
+def test_random_kit_options_keep_the_default_stream_and_do_what_they_say():
+    """With its defaults random_kit draws the kit stored before torque_share and pedestals existed (the held-out
+    benchmark kit); torque_share sets which kits check torque; pedestals lifts made-up mounts, and only them."""
+    from pathlib import Path
+    from modsyn.synthetic import KIT_RANGES, MOUNTS, random_kit
+    stored = ModuleSet.load(Path(__file__).parents[1] / "bench" / "catalogues" / "kit-heldout-9001.json")
+    assert random_kit(np.random.default_rng(9001), "kit-heldout-9001").to_dict() == stored.to_dict()
+    assert all("torque" in random_kit(np.random.default_rng(s), "k", torque_share=1.0).checks for s in range(20))
+    assert not any(random_kit(np.random.default_rng(s), "k", torque_share=0.0).checks for s in range(20))
+    lo, hi = KIT_RANGES["pedestal_height"]
+    lifted = level = 0
+    for s in range(40):
+        for m in random_kit(np.random.default_rng(s), "k", pedestals=1.0).modules:
+            if m.kind != "base":
+                continue
+            made_up = m.transform.rpy not in MOUNTS.values()  # HEBI's mounts are level or turned exactly
+            x, y, z = m.transform.xyz
+            assert x == y == 0.0 and (lo <= z <= hi if made_up else z == 0.0), (m.transform, m.description)
+            lifted += made_up
+            level += not made_up
+    assert lifted >= 10 and level >= 10
