@@ -137,6 +137,10 @@ def _collision_residual(frames, tip, F, radius, active, boxes, j_max):
     return ca.vertcat(*res)
 
 
+def lm_step_name(j_max: int, n_boxes: int, collisions: bool) -> str:
+    return f"lm_step_j{j_max}_b{n_boxes}_{'c' if collisions else 'p'}"
+
+
 def lm_step(j_max: int, n_boxes: int, collisions: bool) -> ca.Function:
     """One damped Gauss-Newton step with step acceptance: x = [q; lambda; P] -> [q_next; lambda_next; P].
 
@@ -165,7 +169,7 @@ def lm_step(j_max: int, n_boxes: int, collisions: bool) -> ca.Function:
     better = ca.dot(e_new, e_new) < ca.dot(e, e)
     q_next = ca.if_else(better, q_new, q)
     lam_next = ca.fmin(ca.fmax(ca.if_else(better, lam * 0.3, lam * 5.0), 1e-7), 1e7)
-    return ca.Function(f"lm_step_j{j_max}_b{n_boxes}_{'c' if collisions else 'p'}", [x],
+    return ca.Function(lm_step_name(j_max, n_boxes, collisions), [x],
                        [ca.vertcat(q_next, lam_next, P)])
 
 
@@ -235,33 +239,47 @@ def cache_dir() -> Path:
     return d
 
 
-def compiled(f: ca.Function, optimize: bool | None = None) -> ca.Function:
-    """`f` as compiled C, cached on disk by the hash of its code; the interpreted `f` where there is no compiler.
-    `optimize`: -O1 (True) or -O0 (False); None decides by the function's size (see `_compile`)."""
+def compiled(f, optimize: bool | None = None, *, name: str | None = None, sources=()) -> ca.Function:
+    """`f` as compiled C, cached on disk; the interpreted `f` where there is no compiler. `optimize`: -O1 (True)
+    or -O0 (False); None decides by the function's size (see `_compile`).
+
+    `f` is a Function, cached by the hash of its generated C, or a function of no arguments that builds the Function
+    `name`, cached by the hash of `sources` (the files of the code that builds it) and CasADi's version: a process
+    that finds the file never builds the SX graph (0.1-0.4 s a function, on every process's first search)."""
     with _lock:
-        key = f.name()
+        key = name or f.name()
         if key in _cache:
             return _cache[key]
         cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+        jit = cc is not None and os.environ.get("MODSYN_NO_JIT") != "1"
+        so = None
+        if not isinstance(f, ca.Function):
+            text = b"".join(Path(p).read_bytes() for p in sources) + f"{key} {optimize} {ca.__version__}".encode()
+            so = cache_dir() / f"{key}-src{hashlib.sha1(text).hexdigest()[:16]}.so"
+            if jit and so.exists():
+                _cache[key] = ca.external(key, str(so))
+                return _cache[key]
+            f = f()
         result = f
-        if cc and os.environ.get("MODSYN_NO_JIT") != "1":
+        if jit:
             try:
-                result = _compile(f, cc, optimize)
+                result = _compile(f, cc, optimize, so)
             except (subprocess.CalledProcessError, OSError, RuntimeError) as e:
                 warnings.warn(f"modsyn: compiling {key} failed ({e}); using the interpreted CasADi function")
         _cache[key] = result
         return result
 
 
-def _compile(f: ca.Function, cc: str, optimize: bool | None = None) -> ca.Function:
+def _compile(f: ca.Function, cc: str, optimize: bool | None = None, so: Path | None = None) -> ca.Function:
+    """`f` compiled into `so` (default: a file named by the hash of its C), unless that file exists."""
     with tempfile.TemporaryDirectory() as tmp:
         name = f.name()
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         cg.add(f)
         cg.generate(tmp + os.sep)
-        src = Path(tmp, f"{name}.c").read_text()
-        digest = hashlib.sha1(src.encode()).hexdigest()[:16]
-        so = cache_dir() / f"{name}-{digest}{'' if optimize is None else '-O' + str(int(optimize))}.so"
+        if so is None:
+            digest = hashlib.sha1(Path(tmp, f"{name}.c").read_bytes()).hexdigest()[:16]
+            so = cache_dir() / f"{name}-{digest}{'' if optimize is None else '-O' + str(int(optimize))}.so"
         if not so.exists():
             part = so.with_suffix(f".{os.getpid()}.tmp")
             # -O0 on the large collision-aware step: as fast to run as -O2 there (it is straight-line code) and
@@ -283,7 +301,8 @@ def batched_solver(j_max: int, n_boxes: int, collisions: bool, iterations: int, 
     with _lock:
         step = _cache.get(step_key)
     if step is None:  # building the SX graph of the collision-aware step alone takes ~90 ms: once per process
-        step = compiled(lm_step(j_max, n_boxes, collisions))
+        step = compiled(lambda: lm_step(j_max, n_boxes, collisions), name=lm_step_name(j_max, n_boxes, collisions),
+                        sources=(__file__,))
         with _lock:
             _cache[step_key] = step
     fold_key = ("fold", j_max, n_boxes, collisions, iterations)

@@ -266,3 +266,31 @@ def test_fail_fast_gives_the_full_verdict_and_the_same_answer_on_every_target_it
             group_end = next(2 ** k - 1 for k in range(1, 8) if 2 ** k - 1 > first_fail)
             assert sorted(tried) == sorted(order[:min(group_end, len(order))])
     assert True in verdicts and False in verdicts and skipped > 0  # both verdicts and some skipping were exercised
+
+
+def test_a_compiled_function_is_found_by_its_sources_without_being_built(tmp_path, monkeypatch):
+    """A function given by its builder is looked up on disk by the text of the files that build it: a process
+    that finds it does not build it again; an edited file builds it anew."""
+    import shutil
+    import casadi as ca
+    from modsyn import casadi_chain as cc
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler: functions stay interpreted")
+    monkeypatch.setenv("MODSYN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("MODSYN_NO_JIT", raising=False)
+    monkeypatch.setattr(cc, "_cache", {})
+    source = tmp_path / "builder.py"
+    source.write_text("# version 1\n")
+    built = []
+
+    def build():
+        built.append(1)
+        x = ca.SX.sym("x")
+        return ca.Function("twice_x", [x], [2 * x])
+
+    assert float(cc.compiled(build, name="twice_x", sources=(source,))(3)) == 6.0 and len(built) == 1
+    cc._cache.clear()  # as a new process
+    assert float(cc.compiled(lambda: pytest.fail("built again"), name="twice_x", sources=(source,))(4)) == 8.0
+    source.write_text("# version 2\n")
+    cc._cache.clear()
+    assert float(cc.compiled(build, name="twice_x", sources=(source,))(5)) == 10.0 and len(built) == 2

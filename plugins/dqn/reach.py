@@ -142,28 +142,33 @@ def _descent(j_max: int):
     import casadi as ca
 
     from modsyn import casadi_chain as cc
-    x = ca.SX.sym("x", j_max + 12 * (j_max + 1) + 6 + 2 * j_max)
-    q, o = x[:j_max], j_max
-    F = [(ca.reshape(x[o + 12 * i:o + 12 * i + 9], 3, 3), x[o + 12 * i + 9:o + 12 * i + 12]) for i in range(j_max + 1)]
-    o += 12 * (j_max + 1)
-    p_t, n_t = x[o:o + 3], x[o + 3:o + 6]
-    lo, hi = x[o + 6:o + 6 + j_max], x[o + 6 + j_max:o + 6 + 2 * j_max]
-    for _ in range(ITERATIONS):
-        bodies, (R, p) = cc.forward(q, F, j_max)
+    name = f"relaxed_reach_j{j_max}_i{ITERATIONS}"
+
+    def build():
+        x = ca.SX.sym("x", j_max + 12 * (j_max + 1) + 6 + 2 * j_max)
+        q, o = x[:j_max], j_max
+        F = [(ca.reshape(x[o + 12 * i:o + 12 * i + 9], 3, 3), x[o + 12 * i + 9:o + 12 * i + 12])
+             for i in range(j_max + 1)]
+        o += 12 * (j_max + 1)
+        p_t, n_t = x[o:o + 3], x[o + 3:o + 6]
+        lo, hi = x[o + 6:o + 6 + j_max], x[o + 6 + j_max:o + 6 + 2 * j_max]
+        for _ in range(ITERATIONS):
+            bodies, (R, p) = cc.forward(q, F, j_max)
+            n = R[:, 2]
+            residual = ca.vertcat(p - p_t, AXIS_WEIGHT * (n - n_t))
+            # joint j turns body j+1 about its z axis, through its origin
+            jac = ca.horzcat(*[ca.vertcat(ca.cross(Rb[:, 2], p - tb), AXIS_WEIGHT * ca.cross(Rb[:, 2], n))
+                               for Rb, tb in bodies[1:]])
+            step = _cholesky_solve(jac @ jac.T + DAMPING * ca.SX.eye(6), residual)
+            dq = -(jac.T @ step)
+            q = ca.fmin(ca.fmax(q + ca.fmin(ca.fmax(dq, -MAX_STEP), MAX_STEP), lo), hi)
+        _, (R, p) = cc.forward(q, F, j_max)
         n = R[:, 2]
-        residual = ca.vertcat(p - p_t, AXIS_WEIGHT * (n - n_t))
-        # joint j turns body j+1 about its z axis, through its origin
-        jac = ca.horzcat(*[ca.vertcat(ca.cross(Rb[:, 2], p - tb), AXIS_WEIGHT * ca.cross(Rb[:, 2], n))
-                           for Rb, tb in bodies[1:]])
-        step = _cholesky_solve(jac @ jac.T + DAMPING * ca.SX.eye(6), residual)
-        dq = -(jac.T @ step)
-        q = ca.fmin(ca.fmax(q + ca.fmin(ca.fmax(dq, -MAX_STEP), MAX_STEP), lo), hi)
-    _, (R, p) = cc.forward(q, F, j_max)
-    n = R[:, 2]
-    f = ca.Function(f"relaxed_reach_j{j_max}_i{ITERATIONS}", [x],
-                    [ca.vertcat(q, ca.norm_2(p - p_t), 1.0 - ca.dot(n, n_t))])
-    # -O1: twice as fast as -O0 here, for 2-4 s of compiling once per machine
-    return cc.compiled(f, optimize=True)
+        return ca.Function(name, [x], [ca.vertcat(q, ca.norm_2(p - p_t), 1.0 - ca.dot(n, n_t))])
+
+    # -O1: twice as fast as -O0 here, for 2-4 s of compiling once per machine; found by this file's and the chain's
+    # text, so a process that finds it never builds the graph
+    return cc.compiled(build, optimize=True, name=name, sources=(__file__, cc.__file__))
 
 
 @lru_cache(maxsize=64)
