@@ -5,6 +5,7 @@ protocol task each (`random_task(default_rng(99), 10 targets, up to 10 voxels)`)
 most --evaluations). Prints found, median and mean evaluations to first, mean time to first, per search.
 
     python bench/dev_kits.py WEIGHTS [--count 10] [--evaluations N] [--searches algorithm1,probe,dives,genetic]
+                                     [--cost-share 1]
 """
 from __future__ import annotations
 
@@ -36,12 +37,13 @@ def main() -> None:
     ap.add_argument("--evaluations", type=int, default=None)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--searches", default="algorithm1,dives")
+    ap.add_argument("--cost-share", type=float, default=1.0, help="the dqn heuristic's cost_share")
     args = ap.parse_args()
     reg = registry()
     kits_rng, tasks_rng = np.random.default_rng([99, 1]), np.random.default_rng(99)
     kits = [random_kit(kits_rng, f"dev-kit-{i}") for i in range(args.count)]
     tasks = [random_task(tasks_rng, 10, 10, name=f"dev-{i}") for i in range(args.count)]
-    heuristic = reg.heuristic("dqn", weights=args.weights)
+    heuristic = reg.heuristic("dqn", weights=args.weights, cost_share=args.cost_share)
     for name in args.searches.split(","):
         searcher, options, guided = SEARCHES[name]
         found, t0 = [], time.perf_counter()

@@ -679,3 +679,26 @@ def test_validation_compares_checkpoints_under_the_search_it_names(hebi11, tmp_p
                 for ms, t in pairs]
         firsts = [r.first_feasible.evaluations for r in runs if r.first_feasible]
         assert found == len(firsts) and evaluations == (np.mean(firsts) if firsts else math.inf)
+
+
+def test_cost_share_adds_back_the_least_cost_the_finished_robot_can_have():
+    """`final_cost` is the cheapest complete robot through a node (brute force over a small catalogue's complete
+    arrangements); cost_share=c adds (1 - c) N times it to each child's score and nothing else."""
+    import small_tasks as st
+    from modsyn_plugins.dqn.heuristic import final_cost
+    ms, task, _ = st.small_task_setup("reach")
+    every = st.enumerate_complete(ms)
+    prefixes = {a.indices[:k] for a in every for k in range(1, len(a) + 1)}
+    for p in sorted(prefixes):
+        cheapest = min(task.cost(a) for a in every if a.indices[:len(p)] == p)
+        assert final_cost(Arrangement(ms, p), task) == pytest.approx(cheapest, abs=1e-12), p
+    h = universal_heuristic(ms, 4)
+    shared = universal_heuristic(ms, 4)
+    shared.cost_share = 0.25
+    node = Arrangement(ms, next(p for p in sorted(prefixes) if len(p) == 3 and not Arrangement(ms, p).complete))
+    kids = node.children()
+    extra = 0.75 * len(task.targets) * np.array([final_cost(c, task) for c in kids])
+    np.testing.assert_allclose(shared.score(node, kids, task) - h.score(node, kids, task), extra, rtol=1e-6)
+    assert registry().heuristic("dqn", cost_share=1.0).cost_share == 1.0
+    with pytest.raises(OptionError, match="cost_share"):
+        registry().heuristic("dqn", cost_share=1.5)

@@ -40,7 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from modsyn.interfaces import Configurable, Option
+from modsyn.bounds import Completions
+from modsyn.interfaces import Configurable, Option, between
 from modsyn.occupancy import encoding_of
 
 from .features import KitArrays, module_features
@@ -181,6 +182,15 @@ class LoadedNetwork:
             return q.numpy()
 
 
+def final_cost(child, task) -> float:
+    """A lower bound on the cost of the robot `child` ends in: its own cost and its cheapest completion's."""
+    if child.complete:
+        return task.cost(child)
+    rest = Completions.of(child.module_set).least_cost(child.indices[-1], len(child), task.w_joints, task.w_mass,
+                                                        0.0)
+    return task.cost(child) + (rest if np.isfinite(rest) else 0.0)
+
+
 class DQNHeuristic(Configurable):
     name = "dqn"
     description = "learned Q-values of adding each module (UVFA + HER), summed over targets (eq. 11)"
@@ -192,12 +202,16 @@ class DQNHeuristic(Configurable):
         "combine": Option(None, str, "how the targets' Q-values combine: sum (eq. 11) or min (N times the worst "
                                      "target's); default: the one the network was validated with",
                           lambda v: None if v in COMBINE else f"must be one of {', '.join(COMBINE)}"),
+        "cost_share": Option(1.0, float, "how much of the robot's cost h counts: 1, the objective (6); less adds "
+                                         "back that share of the least cost the finished robot can have",
+                             between(0.0, 1.0)),
     }
 
-    def __init__(self, registry=None, *, weights, past_cost, combine):
+    def __init__(self, registry=None, *, weights, past_cost, combine, cost_share=1.0):
         self.weights = None if weights is None else str(weights)  # typed and checked by the option table
         self.past_cost = past_cost
         self.combine = combine
+        self.cost_share = cost_share
         self._nets: dict = {}
         self._in_memory = None  # (network, config) of a network being trained
 
@@ -268,4 +282,7 @@ class DQNHeuristic(Configurable):
         q = loaded.q_values(parent, task, mask=False)  # one batched forward pass serves every child
         q = q.sum(axis=0) if (self.combine or loaded.combine) == "sum" else len(q) * q.min(axis=0)
         past = len(task.targets) * task.cost(parent) if self.past_cost else 0.0
-        return np.array([q[c.indices[-1]] for c in children]) - past
+        h = np.array([q[c.indices[-1]] for c in children]) - past
+        if self.cost_share < 1.0:
+            h += (1.0 - self.cost_share) * len(task.targets) * np.array([final_cost(c, task) for c in children])
+        return h
