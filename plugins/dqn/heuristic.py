@@ -19,6 +19,9 @@ only the second can be feasible, and only the worst target tells them apart. Whe
 targets (hebi-16-torque in workcells, docs/workcells.md) the worst target is the better guide. Each network's file
 records the rule it was validated with (`combine` in its configuration; `sum` where none is named), its default.
 
+`cost_share=c` adds (1 - c) N times the least cost of the robot a child can end in (`final_cost`), so that with
+c = 0 h estimates the targets reached alone; the default, 1, is the objective (docs/any-kit.md, "Cost in h").
+
 A network's file may also ask best-first to probe first (`probe`, `wants_probe`): where its estimates fall as an
 arm grows, plain best-first keeps going back to shallower nodes (docs/workcells.md); or to dive (`dives`,
 `wants_dives`: every robot evaluated after one path of expansions), where plain best-first on kits a network never
