@@ -133,6 +133,9 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, 
     ask for the check. `pedestals`: the share of made-up mounts that stand on a pedestal (`pedestal_height`), so
     the first joint sits above the world origin. With the defaults a seed draws the same kits as before either
     option existed."""
+    for what, share in (("torque_share", torque_share), ("pedestals", pedestals)):
+        if not 0.0 <= share <= 1.0:
+            raise ValueError(f"random_kit: {what} must be within [0, 1], got {share}")
     all_hebi = rng.random() < 0.5
 
     def hebi_style() -> bool:

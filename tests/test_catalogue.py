@@ -442,3 +442,5 @@ def test_random_kit_options_keep_the_default_stream_and_do_what_they_say():
             lifted += made_up
             level += not made_up
     assert lifted >= 10 and level >= 10
+    with pytest.raises(ValueError, match="pedestals must be within"):
+        random_kit(np.random.default_rng(0), "k", pedestals=1.5)

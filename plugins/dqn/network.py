@@ -174,9 +174,9 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             reach = torch.linalg.vector_norm(sequence[..., 5:8], dim=-1).sum(1, keepdim=True)
             parts = [e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.reshape(-1, 1).float(),
                      target, grid_features] + ([geometry] if self.kinematics or self.reach else [])
-            rows = target.shape[0]
+            rows, per_row = target.shape[0], (6, 8)  # the target and the geometry; a search shares the rest
             first = self.trunk[0]
-            if rows > 1 and all(len(p) == 1 for i, p in enumerate(parts) if i not in (6, 8)):
+            if rows > 1 and all(len(p) == 1 for i, p in enumerate(parts) if i not in per_row):
                 # one arrangement in one scene at many targets: the first layer reads the shared inputs once
                 y, col = first.bias, 0
                 for p in parts:
