@@ -297,14 +297,8 @@ def batched_solver(j_max: int, n_boxes: int, collisions: bool, iterations: int, 
     with _lock:
         if key in _cache:
             return _cache[key]
-    step_key = ("step", j_max, n_boxes, collisions)
-    with _lock:
-        step = _cache.get(step_key)
-    if step is None:  # building the SX graph of the collision-aware step alone takes ~90 ms: once per process
-        step = compiled(lambda: lm_step(j_max, n_boxes, collisions), name=lm_step_name(j_max, n_boxes, collisions),
-                        sources=(__file__,))
-        with _lock:
-            _cache[step_key] = step
+    step = compiled(lambda: lm_step(j_max, n_boxes, collisions), name=lm_step_name(j_max, n_boxes, collisions),
+                    sources=(__file__,))
     fold_key = ("fold", j_max, n_boxes, collisions, iterations)
     with _lock:
         fold = _cache.setdefault(fold_key, step.fold(iterations))

@@ -143,10 +143,10 @@ class LoadedNetwork:
             kind = self.config.get("obstacles", "overlap" if self.universal else "centres")
             if self.universal or kind == "overlap":  # the two channels of modsyn.occupancy
                 g = torch.from_numpy(np.array(encoding_of(local, kind=kind)))
-                g = self.net.conv(g[None].expand(nt, -1, -1, -1, -1))
+                g = self.net.conv(g[None]).expand(nt, -1)  # one scene for every target: convolved once
             else:  # the paper's one channel
-                g = torch.from_numpy(np.array(local.occupancy())).expand(nt, -1, -1, -1)
-                g = self.net.conv(g.unsqueeze(1))
+                g = torch.from_numpy(np.array(local.occupancy()))
+                g = self.net.conv(g[None, None]).expand(nt, -1)
             frozen = None if self.universal else self.net.frozen(t, g)
         # gravity, -z in the world, in the base's frame (the static loads' `down`)
         down = -np.asarray(task.base, dtype=float)[2, :3] if task.base is not None else DOWN

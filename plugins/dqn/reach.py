@@ -134,11 +134,10 @@ def _bucket(J: int) -> int:
     return next(b for b in (2, 4, 6, 8, 12, 16, J) if b >= J)
 
 
-@lru_cache(maxsize=None)
 def _descent(j_max: int):
     """The damped least squares of `relaxed_reach` (its `ITERATIONS` steps, then the errors) as one compiled CasADi
     function of columns [q0 (J); F (12 (J+1), `modsyn.casadi_chain`'s layout); target (6); lower (J); upper (J)]
-    -> [q; position error; axis error], for chains padded to J = j_max joints."""
+    -> [q; position error; axis error], for chains padded to J = j_max joints (kept by `casadi_chain.compiled`)."""
     import casadi as ca
 
     from modsyn import casadi_chain as cc
