@@ -103,6 +103,20 @@ class Completions:
         return max((int(self.ms.is_actuator[j]) + self._joints(int(j), length + 1)
                     for j in self.successors(last, length)), default=-math.inf)
 
+    def max_cost(self, w_joints: float, w_mass: float) -> float:
+        """The cost of the most expensive complete arrangement (0 when there is none)."""
+        ms, memo = self.ms, {}
+        step = w_joints * ms.is_actuator + w_mass * ms.masses
+
+        def most(last, length):
+            if self._done(last):
+                return 0.0
+            if (last, length) not in memo:
+                memo[last, length] = max((step[j] + most(int(j), length + 1) for j in self.successors(last, length)),
+                                         default=-math.inf)
+            return memo[last, length]
+        return max(float(most(None, 0)), 0.0)
+
     def states(self):
         """Every (last, length) some arrangement can be in ((None, 0): the empty one)."""
         return self._next.keys()

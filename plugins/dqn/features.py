@@ -70,12 +70,13 @@ class KitArrays:
     follows: np.ndarray    # size x size: the connection rule
     is_base: np.ndarray
     is_end_effector: np.ndarray
-    penalty: np.ndarray    # w_J [actuator] + w_M mass: eq. (7) without the curriculum scale
+    penalty: np.ndarray    # w_J [actuator] + w_M mass times `cost_scale`: eq. (7) without the curriculum scale
     n_max: int
     torque: bool           # the catalogue asks for the torque check
 
     @classmethod
-    def of(cls, ms, w_joints: float, w_mass: float, size: int | None = None) -> "KitArrays":
+    def of(cls, ms, w_joints: float, w_mass: float, size: int | None = None,
+           cost_cap: float | None = None) -> "KitArrays":
         n = len(ms)
         size = size or n
         if n > size:
@@ -89,9 +90,25 @@ class KitArrays:
             return out
         follows = np.zeros((size, size), dtype=bool)
         follows[:n, :n] = ms.follows
-        penalty = pad(w_joints * ms.is_actuator + w_mass * ms.masses, np.float32)
+        penalty = pad(cost_scale(ms, cost_cap, w_joints, w_mass) * (w_joints * ms.is_actuator + w_mass * ms.masses),
+                      np.float32)
         return cls(features, pad(np.ones(n, dtype=bool)), follows, pad(ms.is_base), pad(ms.is_end_effector), penalty,
                    int(ms.n_max), "torque" in ms.checks)
+
+
+def cost_scale(ms, cost_cap: float | None, w_joints: float, w_mass: float) -> float:
+    """What a catalogue's module costs are multiplied by in the reward: 1, or less where its most expensive complete
+    robot would cost more than `cost_cap` (None: never; eq. 7 as written).
+
+    Reaching a target is worth 1, so on a kit whose reaching robots cost about 1 (heavy actuators: a 1.4 kg
+    shoulder costs 0.165 per joint) failing cheaply earns as much as reaching, and the Q-function learns to build
+    short arms that miss. Capping the costliest robot below 1 keeps every reaching robot worth more than every
+    failing one, as the objective (6) has it (feasibility first), while costs still order the reaching ones."""
+    if cost_cap is None:
+        return 1.0
+    from modsyn.bounds import Completions
+    most = Completions.of(ms).max_cost(w_joints, w_mass)
+    return 1.0 if most <= cost_cap else float(cost_cap / most)
 
 
 def masks(kits: "KitArrays", seqs: np.ndarray, lengths: np.ndarray) -> np.ndarray:

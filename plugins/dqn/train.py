@@ -75,6 +75,8 @@ class Config:
     fk_targets: int = 2              # FK-augmented targets per finished robot
     w_joints: float = 0.025
     w_mass: float = 0.1
+    cost_cap: float | None = None    # a kit's costs are scaled so its costliest robot costs at most this (features.
+                                     # cost_scale; None: eq. 7 as written, where heavy kits learn to miss cheaply)
     n_max: int = 16                  # the longest arrangement the network's state holds
     max_modules: int = 48            # the largest catalogue the replay store holds
     embed: int = 64
@@ -350,7 +352,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         # 1. act: catalogues, one arrangement per random task, some of them random robots of a random joint count
         batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}", torque_share=cfg.kit_torque_share,
                                           pedestals=cfg.kit_pedestals) for k in range(cfg.kits_per_batch)]
-        slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules)) for ms in batch_sets]
+        slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules, cfg.cost_cap)) for ms in batch_sets]
         which = rng.integers(0, len(batch_sets), cfg.episodes_per_batch)
         kit_slots = np.array([slots[k] for k in which])
         kit_table = np.stack([completion_tables(ms, cfg.max_modules) for ms in batch_sets])
