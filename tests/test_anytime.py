@@ -50,6 +50,8 @@ def test_completion_tables_agree_with_the_enumeration():
     dp = Completions.of(ms)
     off = dp.offsets
     assert max_joints_of(ms) == max(a.n_joints for a in every)
+    assert dp.max_cost(task.w_joints, task.w_mass) == pytest.approx(max(task.cost(a) for a in every), abs=1e-12)
+    assert dp.max_cost(0.0, 0.0) == 0.0
     rng = np.random.default_rng(0)
     for p in {p for a in every for p in prefixes(a)}:
         below = [b for b in every if b.indices[:len(p)] == p.indices]

@@ -702,3 +702,32 @@ def test_cost_share_adds_back_the_least_cost_the_finished_robot_can_have():
     assert registry().heuristic("dqn", cost_share=1.0).cost_share == 1.0
     with pytest.raises(OptionError, match="cost_share"):
         registry().heuristic("dqn", cost_share=1.5)
+
+
+def test_cost_cap_scales_a_kits_costs_so_its_costliest_robot_costs_the_cap():
+    """With `cost_cap`, the reward's module costs (`KitArrays.penalty`) are the task's costs times one factor per
+    catalogue, such that the costliest complete robot (brute force) costs exactly the cap, or unchanged where it costs
+    less; the heuristic counts the cost already paid in the same units, and nothing else in h moves."""
+    import small_tasks as st
+    from modsyn_plugins.dqn.features import cost_scale
+    ms, task, _ = st.small_task_setup("reach")
+    every = st.enumerate_complete(ms)
+    most = max(task.cost(a) for a in every)
+    plain = KitArrays.of(ms, task.w_joints, task.w_mass)
+    for cap, factor in ((most / 4, 0.25), (most, 1.0), (2 * most, 1.0)):
+        kit = KitArrays.of(ms, task.w_joints, task.w_mass, cost_cap=cap)
+        np.testing.assert_allclose(kit.penalty, factor * plain.penalty, rtol=1e-6)
+        assert max(kit.penalty[list(a.indices)].sum() for a in every) == pytest.approx(min(cap, most), rel=1e-6)
+    assert cost_scale(ms, None, task.w_joints, task.w_mass) == 1.0
+    torch.manual_seed(3)
+    net = build_universal(**FORMS["plain"]).eval()
+    config = dqn_train.network_config(dqn_train.Config(**FORMS["plain"]))
+    scaled = DQNHeuristic.with_network(net, {**config, "cost_cap": most / 4})
+    h = DQNHeuristic.with_network(net, config)
+    node = next(a for a in (Arrangement(ms, b.indices[:3]) for b in every) if not a.complete and a.cost(0.025, 0.1))
+    kids = node.children()
+    factor = cost_scale(ms, most / 4, config["w_joints"], config["w_mass"])  # the network's weights, not the task's
+    assert factor < 1
+    np.testing.assert_allclose(scaled.score(node, kids, task) - h.score(node, kids, task),
+                               (1 - factor) * len(task.targets) * task.cost(node), rtol=1e-5)
+    assert dqn_train.checked_overrides({"cost_cap": 1})["cost_cap"] == 1.0
