@@ -11,7 +11,8 @@ Heuristic of a child A + m of A, for targets T_1..T_N (eq. 11, plus the cost alr
 The paper's eq. (11) is the plain sum of Q-values; Q only counts what is still to come, so that sum rates a deep
 node above a shallow one that will end in the same robot. Adding the cost already paid makes h an estimate of the
 final objective (6) for every node, equal to it at terminal actions as eq. (10) states, and so comparable across
-depths. `past_cost=False` gives the paper's form.
+depths. `past_cost=False` gives the paper's form. A network trained with `cost_cap` counts a catalogue's costs times
+its `cost_scale` (features.py), and so does the cost already paid here.
 
 `combine=min` puts N times the worst target's Q in place of the sum. A robot is feasible only if it reaches every
 target, and the sum rates an arm sure of six targets of ten and hopeless on four (sum 6) like one at 0.6 on each;
