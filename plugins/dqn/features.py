@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from modsyn.bounds import Completions
 from modsyn.module import KINDS
 from modsyn.moduleset import next_mask
 
@@ -106,7 +107,6 @@ def cost_scale(ms, cost_cap: float | None, w_joints: float, w_mass: float) -> fl
     failing one, as the objective (6) has it (feasibility first), while costs still order the reaching ones."""
     if cost_cap is None:
         return 1.0
-    from modsyn.bounds import Completions
     most = Completions.of(ms).max_cost(w_joints, w_mass)
     return 1.0 if most <= cost_cap else float(cost_cap / most)
 
