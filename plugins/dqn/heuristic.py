@@ -47,6 +47,7 @@ import numpy as np
 from modsyn.bounds import Completions
 from modsyn.interfaces import Configurable, Option, between
 from modsyn.occupancy import encoding_of
+from modsyn.task import DEFAULT_WEIGHTS
 
 from .features import KitArrays, cost_scale, module_features
 from .reach import DOWN, completion_tables, geometry
@@ -111,9 +112,10 @@ class LoadedNetwork:
         if self.combine not in COMBINE:  # a checkpoint file's field, so refused by name rather than read as `min`
             raise ValueError(f"combine {self.combine!r} is not one of {', '.join(COMBINE)}")
         self.universal = config.get("architecture", "one-hot") == "universal"
-        # Q counts costs in the units the network was trained in: the catalogue's `cost_scale` of the task's
-        self.cost_scale = cost_scale(module_set, config.get("cost_cap"), config.get("w_joints", 0.025),
-                                     config.get("w_mass", 0.1))
+        # Q counts this catalogue's costs times the `cost_scale` it was trained with (1 without `cost_cap`)
+        self.cost_scale = cost_scale(module_set, config.get("cost_cap"),
+                                     config.get("w_joints", DEFAULT_WEIGHTS["joints"]),
+                                     config.get("w_mass", DEFAULT_WEIGHTS["mass"]))
         if self.universal:
             if module_set.n_max > net.n_max:
                 raise ValueError(f"the universal network takes catalogues of n_max <= {net.n_max}; set "
@@ -288,9 +290,9 @@ class DQNHeuristic(Configurable):
         loaded = self.network(parent.module_set, task)
         q = loaded.q_values(parent, task, mask=False)  # one batched forward pass serves every child
         q = q.sum(axis=0) if (self.combine or loaded.combine) == "sum" else len(q) * q.min(axis=0)
-        n = len(task.targets) * loaded.cost_scale
-        past = n * task.cost(parent) if self.past_cost else 0.0
+        per_cost = len(task.targets) * loaded.cost_scale  # N costs, in the network's units
+        past = per_cost * task.cost(parent) if self.past_cost else 0.0
         h = np.array([q[c.indices[-1]] for c in children]) - past
         if self.cost_share < 1.0:
-            h += (1.0 - self.cost_share) * n * np.array([final_cost(c, task) for c in children])
+            h += (1.0 - self.cost_share) * per_cost * np.array([final_cost(c, task) for c in children])
         return h

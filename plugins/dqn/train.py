@@ -352,7 +352,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         # 1. act: catalogues, one arrangement per random task, some of them random robots of a random joint count
         batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}", torque_share=cfg.kit_torque_share,
                                           pedestals=cfg.kit_pedestals) for k in range(cfg.kits_per_batch)]
-        slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules, cfg.cost_cap)) for ms in batch_sets]
+        slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules, cfg.cost_cap))
+                 for ms in batch_sets]
         which = rng.integers(0, len(batch_sets), cfg.episodes_per_batch)
         kit_slots = np.array([slots[k] for k in which])
         kit_table = np.stack([completion_tables(ms, cfg.max_modules) for ms in batch_sets])
