@@ -348,10 +348,10 @@ def evaluate(task_file, set_name, arrangement_text, evaluators, options, out, ov
 
 # -- search ----------------------------------------------------------------------------------------------------------
 def default_method(reg, module_set, searcher: str | None, heuristic: str | None) -> tuple[str, str | None]:
-    """(searcher, heuristic) for what the user left out. Where a learned network ships for the catalogue
-    (`CatalogueSpecific.available_for`): the anytime search guided by it. Elsewhere, with neither named: the genetic
-    algorithm, the method the benchmark shows finding robots on the most sets of kits no network was trained for
-    (BENCHMARKS.md, "Any kit"); a searcher that needs a heuristic then gets the NLP heuristic of Ha et al."""
+    """(searcher, heuristic) for what the user left out. Where a learned network can score the catalogue
+    (`CatalogueSpecific.available_for`: its own shipped network, else the universal one): the anytime search guided
+    by it. Elsewhere (no network takes the catalogue, e.g. n_max above 16), with neither named: the genetic
+    algorithm; a searcher that needs a heuristic then gets the NLP heuristic of Ha et al."""
     from .interfaces import CatalogueSpecific
     learned = False
     if "dqn" in reg.names("heuristics"):
@@ -403,10 +403,10 @@ class ProgressLine:
 @main.command("search")
 @click.argument("task_file", type=click.Path())
 @click.option("--set", "set_name", help="module set name or catalogue file (default: the task file's module_set)")
-@click.option("--searcher", help="searcher plugin (default: anytime where a network is trained for the set, else "
-                                 "genetic)")
-@click.option("--heuristic", help="heuristic plugin (default: dqn where a network is trained for the set, else ha-nlp "
-                                  "for a searcher that needs one)")
+@click.option("--searcher", help="searcher plugin (default: anytime where a network takes the set: its own, else the "
+                                 "universal one; else genetic)")
+@click.option("--heuristic", help="heuristic plugin (default: dqn where a network takes the set, else ha-nlp for a "
+                                  "searcher that needs one)")
 @click.option("--evaluator", "evaluators", multiple=True,
               help="evaluator plugin, repeatable, in order (default: casadi-ik, plus torque for torque sets)")
 @click.option("--option", "options", multiple=True, help="evaluator option NAME=VALUE, repeatable")
@@ -516,7 +516,7 @@ def train(set_name, init, heuristic, episodes, minutes, resume, ray_address, see
 @click.option("--methods", "methods", multiple=True,
               help="SEARCHER[OPTS]+HEURISTIC[OPTS] (best-first+dqn, anytime[prove=true]+dqn[weights=universal]) "
                    "or SEARCHER (genetic), repeatable or comma-separated (default per set: the protocol's; dqn "
-                   "only where trained weights exist)")
+                   "only where a network takes the set)")
 @click.option("--sets", "sets_dir", type=click.Path(file_okay=False), help="directory of task files")
 @click.option("--generate", nargs=2, type=int, metavar="SEED COUNT",
               help="generate COUNT protocol task sets from SEED into OUT/tasks")

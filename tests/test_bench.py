@@ -386,12 +386,22 @@ def test_task_sets_are_given_one_way(tasks, tmp_path):
         assert r.exit_code == 2 and "--sets DIR or --generate SEED COUNT" in r.output
 
 
-def test_dqn_without_weights_is_refused_when_asked_for(tasks, tmp_path):
+def test_dqn_is_run_where_a_network_takes_the_set_and_refused_where_none_does(tasks, tmp_path):
+    """A kit without a network of its own gets the universal one (default methods included); a catalogue no network
+    takes (n_max above the universal network's 16) is refused when dqn is asked for, and left out of the defaults."""
+    from modsyn import ModuleSet
+    from modsyn.bench.plan import methods_for
+    from modsyn.synthetic import random_kit
     reg = registry()
-    if reg.get_class("heuristics", "dqn").available_for(reg.module_set("hebi-16-torque")):
-        pytest.skip("dqn weights for hebi-16-torque are installed")
-    r = invoke("bench", "--set", "hebi-16-torque", "--methods", "best-first+dqn", "--sets", tasks, "--out",
-               tmp_path / "o")
+    kit = random_kit(np.random.default_rng(3), "bench-kit")
+    assert "best-first+dqn" in [m.name for m in methods_for(reg, kit)[0]]
+    longer = ModuleSet("longer-kit", kit.modules, 17, "n_max 17")
+    methods, notes = methods_for(reg, longer)
+    assert "best-first+dqn" not in [m.name for m in methods] and "genetic" in [m.name for m in methods]
+    assert any("best-first+dqn left out" in n for n in notes)
+    path = tmp_path / "longer-kit.json"
+    longer.save(path)
+    r = invoke("bench", "--set", path, "--methods", "best-first+dqn", "--sets", tasks, "--out", tmp_path / "o")
     assert r.exit_code == 2 and "modsyn train" in r.output
 
 

@@ -90,6 +90,27 @@ def test_search_and_export_take_a_catalogue_file(tmp_path, kit, hebi11, rng):
     assert run("export", "hrdf", out, "--out", tmp_path / "arm2.hrdf", "--set", kit.with_suffix(".yaml")).exit_code == 0
 
 
+def test_a_catalogue_without_a_network_of_its_own_is_searched_with_the_universal_one(tmp_path, kit, hebi11, rng):
+    """Issue 10, deliverable 4: the catalogue's own network where one ships, else the universal network (anytime
+    search); genetic only where no network takes the catalogue (n_max above the universal network's)."""
+    from modsyn.cli import default_method
+    from modsyn.registry import registry
+    reg = registry()
+    my_kit = ModuleSet.load(kit)
+    assert default_method(reg, reg.module_set("hebi-11"), None, None) == ("anytime", "dqn")
+    assert default_method(reg, my_kit, None, None) == ("anytime", "dqn")
+    too_long = ModuleSet("too-long", my_kit.modules, 17, "n_max above the universal network's 16")
+    assert default_method(reg, too_long, None, None) == ("genetic", None)
+    assert default_method(reg, too_long, "best-first", None) == ("best-first", "ha-nlp")
+
+    task = make_task_file(tmp_path / "task.json", hebi11, SHORT, rng, n=2, module_set_key=False)
+    out = tmp_path / "s"
+    res = run("search", task, "--set", kit, "--max-evaluations", 2, "--no-pictures", "--out", out)
+    assert res.exit_code == 0, res.output
+    d = json.loads((out / "result.json").read_text())
+    assert (d["searcher"], d["heuristic"]) == ("anytime", "dqn")
+
+
 def test_bench_takes_a_catalogue_file(tmp_path, kit):
     out = tmp_path / "b"
     res = run("bench", "--set", kit, "--methods", "best-first+none", "--generate", 3, 1, "--budget", 20,

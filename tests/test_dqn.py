@@ -474,8 +474,12 @@ def test_the_paper_catalogues_and_any_kit_have_shipped_networks():
     assert {"hebi-11", "hebi-16-torque", "universal"} <= set(SHIPPED)
     kit = random_kit(np.random.default_rng(1), "never-seen")
     assert DQNHeuristic().weights_for(kit) == weights_path("universal")
-    assert not DQNHeuristic.available_for(kit)  # not the default for kits it never saw (BENCHMARKS.md, "Any kit")
+    assert DQNHeuristic.available_for(kit)  # the universal network scores it
     assert DQNHeuristic.available_for(registry().module_set("hebi-11"))
+    longer = ModuleSet(kit.name, kit.modules, 17, "n_max above the universal network's")
+    assert not DQNHeuristic.available_for(longer)
+    with pytest.raises(ValueError, match="n_max <= 16"):
+        DQNHeuristic().prepare(longer, TASK)
 
 
 def test_a_task_gets_its_catalogues_network_for_its_kind_of_scene(hebi11):

@@ -30,7 +30,7 @@ saw expands for seconds between evaluations (docs/any-kit.md).
 
 Which network: the catalogue's own shipped weights where they exist (trained for exactly its modules), else the
 shipped `universal` network, which reads modules by their features and so serves any catalogue of n_max <= 16
-(asked for by name only: `modsyn search` picks dqn by default only where a catalogue's own network ships). A
+(`modsyn search`'s default for every such catalogue: BENCHMARKS.md, "Any kit", session 11). A
 catalogue may ship two networks of its own, one per kind of scene (`scene_of`): `NAME` for the protocol's voxel
 scenes, the paper's, and `NAME-workcells` for tasks with obstacle shapes of their own (shelves, tables, bins, walls,
 CoBRA's boxes: docs/workcells.md), fine-tuned from the first on a mix of both. Each is the better one on its kind
@@ -40,6 +40,7 @@ trained on orientations yet.
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -71,7 +72,6 @@ def scene_of(task) -> str:
 def own_weights(module_set, scene: str = "protocol") -> Path | None:
     """The shipped network trained for exactly this catalogue (same modules in the same order, same n_max) and
     this kind of scene."""
-    import json
     path = weights_path(module_set.name if scene == "protocol" else f"{module_set.name}-{scene}")
     if not path.exists():
         return None
@@ -226,10 +226,14 @@ class DQNHeuristic(Configurable):
 
     @classmethod
     def available_for(cls, module_set) -> bool:
-        """A network trained for this catalogue ships: what `modsyn search` needs to choose dqn by default. The
-        universal network serves any other catalogue when asked for (`--heuristic dqn`), but it is not yet good
-        enough on kits it never saw to be anyone's default (BENCHMARKS.md, "Any kit")."""
-        return own_weights(module_set) is not None
+        """A network can score this catalogue: its own shipped one, else the universal network, which takes any
+        catalogue of n_max up to its own (16). What `modsyn search` needs to choose dqn by default."""
+        if own_weights(module_set) is not None:
+            return True
+        path = weights_path(UNIVERSAL)
+        if not path.exists():
+            return False
+        return module_set.n_max <= json.loads(path.with_suffix(".json").read_text())["config"]["n_max"]
 
     @classmethod
     def train(cls, **kwargs):
