@@ -440,16 +440,20 @@ def search_command(task_file, set_name, searcher, heuristic, evaluators, options
     if prove and "prove" in reg.get_class("searchers", searcher).options:
         searcher_opts.setdefault("prove", True)
     s = reg.create("searchers", searcher, **reg.options("searchers", searcher, searcher_opts, text=True))
+    from .interfaces import Reports
+    used = h.provenance(ms, task) if isinstance(h, Reports) else {}
+    shown = "" if heuristic is None else " + " + heuristic + "".join(f" [{k} {v}]" for k, v in used.items()
+                                                                    if k != "file")
     click.echo(f"searching {task.name} ({len(task.targets)} targets, {len(task.obstacles)} obstacles) with {ms.name}: "
-               f"{searcher}{'' if heuristic is None else ' + ' + heuristic}, evaluators {' + '.join(stack.names)}",
-               err=True)
+               f"{searcher}{shown}, evaluators {' + '.join(stack.names)}", err=True)
     progress = ProgressLine(budget)
     result = search(task, ms, s, stack, h, budget, seed, on_event=progress.event, on_progress=progress.tick)
     progress.show(result.seconds, result.evaluations, result.best, final=True, bound=result.lower_bound)
     answer = result.answer
     if answer is None:
         raise UsageFailure("the search evaluated no complete robot within its budget")
-    plugins_used = {"searcher": _plugin_entry(reg, s), "heuristic": None if h is None else _plugin_entry(reg, h),
+    plugins_used = {"searcher": _plugin_entry(reg, s), "heuristic": None if h is None else {**_plugin_entry(reg, h),
+                                                                                             **used},
                     "evaluators": [_plugin_entry(reg, e) for e in stack.evaluators]}
     extra = {"task": task.name, "searcher": searcher, "heuristic": heuristic, "seed": seed,
              "budget": {"seconds": budget.seconds, "evaluations": budget.evaluations},

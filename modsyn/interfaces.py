@@ -272,6 +272,14 @@ class CatalogueSpecific(Protocol):
 
 
 @runtime_checkable
+class Reports(Protocol):
+    """A plugin that names what it used for one search beyond its options (e.g. which trained weights it loaded),
+    so that a result says how it was made."""
+
+    def provenance(self, module_set: "ModuleSet", task: "Task") -> dict: ...
+
+
+@runtime_checkable
 class TorqueLimited(Protocol):
     """An evaluator that refuses joint torques beyond `margin` x each actuator's peak torque (the `torque` evaluator);
     searchers prune and penalise with the same margin (`EvaluatorStack.torque_margin`)."""

@@ -109,6 +109,13 @@ def test_a_catalogue_without_a_network_of_its_own_is_searched_with_the_universal
     assert res.exit_code == 0, res.output
     d = json.loads((out / "result.json").read_text())
     assert (d["searcher"], d["heuristic"]) == ("anytime", "dqn")
+    assert d["plugins"]["heuristic"]["weights"] == "universal"  # the record says which network made it
+    assert Path(d["plugins"]["heuristic"]["file"]).name == "universal.pt"
+    assert "dqn [weights universal]" in res.stderr
+    res = run("search", task, "--set", "hebi-11", "--max-evaluations", 1, "--no-pictures", "--out", tmp_path / "own")
+    assert res.exit_code == 0, res.output
+    own = json.loads((tmp_path / "own" / "result.json").read_text())["plugins"]["heuristic"]
+    assert own["weights"] == "hebi-11-workcells"  # the task has a box: the catalogue's own network for workcells
 
 
 def test_bench_takes_a_catalogue_file(tmp_path, kit):

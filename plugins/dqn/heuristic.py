@@ -279,6 +279,13 @@ class DQNHeuristic(Configurable):
     def prepare(self, module_set, task) -> None:
         self.network(module_set, task)
 
+    def provenance(self, module_set, task) -> dict:
+        """`Reports`: the weights this catalogue and task get (their name and file), for the result's record."""
+        if self._in_memory is not None:
+            return {"weights": "in memory"}
+        path = self.weights_for(module_set, task)
+        return {"weights": path.stem, "file": str(path)}
+
     def q_values(self, arrangement, task) -> np.ndarray:
         return self.network(arrangement.module_set, task).q_values(arrangement, task)
 
