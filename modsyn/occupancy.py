@@ -151,3 +151,48 @@ def share_encodings(source, task):
         if key.startswith(_CACHE):
             task.__dict__[key] = value
     return task
+
+
+# -- clearance: what the grid cannot say about a target ---------------------------------------------------------------
+# A target 1.4 cm under a voxel looks, on the network's 0.25 m grid, like one beside it: both are "next to an occupied
+# voxel". Only the first can be reached by a tool that comes from below and by no other, and that is where the
+# universal network's searches got stuck (docs/any-kit.md, "Clearance"). So a network may also read, per target, how
+# far it is free along fixed directions.
+
+CLEARANCE_DIRECTIONS = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
+CLEARANCE_DIRECTIONS /= np.linalg.norm(CLEARANCE_DIRECTIONS, axis=1, keepdims=True)
+CLEARANCE_DIRECTIONS.setflags(write=False)  # the 26 directions to a cube's faces, edges and corners
+CLEARANCE_RANGE = 0.3   # m: a little more than a voxel; farther, the grid sees the obstacle
+CLEARANCE_STEP = 0.005  # m between the points tried along each direction
+
+
+def clearance(task) -> np.ndarray:
+    """float32 (N_T, 26): for each target of `task` and each of `CLEARANCE_DIRECTIONS` (in the task's frame), the free
+    length from the target along that direction before the first point inside an obstacle, as a share of
+    `CLEARANCE_RANGE` (1: free all the way; 0: the target itself is inside). Points are tried every
+    `CLEARANCE_STEP`, so a length is known to that step (rounded down). Computed once per task."""
+    cached = task.__dict__.get(_CLEARANCE)
+    if cached is not None:
+        return cached
+    targets = np.asarray(task.target_array, dtype=float)[:, :3].reshape(-1, 3)
+    steps = np.arange(int(round(CLEARANCE_RANGE / CLEARANCE_STEP)) + 1) * CLEARANCE_STEP  # 0 (the target) .. range
+    # points[t, d, s] = target t + steps[s] * direction d
+    points = targets[:, None, None, :] + CLEARANCE_DIRECTIONS[None, :, None, :] * steps[None, None, :, None]
+    blocked = np.zeros(points.shape[:3], dtype=bool)
+    for o in task.obstacles:
+        lo, hi = o.aabb()
+        near = np.flatnonzero(np.all((targets > lo - CLEARANCE_RANGE) & (targets < hi + CLEARANCE_RANGE), axis=1))
+        if len(near):
+            pts = points[near].reshape(-1, 3)
+            blocked[near] |= np.asarray(o.contains(pts), dtype=bool).reshape(len(near), *points.shape[1:3])
+    # the first blocked step along each direction; the target inside an obstacle blocks every direction at step 0
+    first = np.where(blocked.any(-1), blocked.argmax(-1), len(steps))
+    free = np.where(first == len(steps), CLEARANCE_RANGE, steps[np.maximum(first - 1, 0)])
+    free = np.where(first == 0, 0.0, free)
+    out = (free / CLEARANCE_RANGE).astype(np.float32)
+    out.setflags(write=False)
+    task.__dict__[_CLEARANCE] = out
+    return out
+
+
+_CLEARANCE = "_clearance"

@@ -15,7 +15,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from modsyn import Arrangement, Robot, Target, Task
-from modsyn.occupancy import encoding_of
+from modsyn.occupancy import clearance, encoding_of
 from modsyn.task import Box, Grid, random_task
 from modsyn.arrangement import random_arrangement
 from modsyn.evaluation import EvaluatorStack
@@ -54,7 +54,8 @@ def random_prefix(ms, rng):
 
 
 FORMS = {"plain": {}, "geometry": {"kinematics": True, "reach": True},  # the universal network's input forms
-         "statics": {"kinematics": True, "reach": True, "statics": True}}
+         "statics": {"kinematics": True, "reach": True, "statics": True},
+         "clearance": {"kinematics": True, "reach": True, "statics": True, "clearance": True}}
 
 
 def universal_heuristic(ms, seed=0, form="plain"):
@@ -186,7 +187,8 @@ def test_search_scores_equal_the_training_forward_pass(form):
             full = loaded.net(torch.from_numpy(seq)[None].expand(5, -1, -1),
                               torch.from_numpy(kit.features)[None].expand(5, -1, -1),
                               torch.from_numpy(kit.valid)[None].expand(5, -1), torch.ones(5) * float(kit.torque),
-                              torch.from_numpy(local.target_array.astype(np.float32)), grid, geo).numpy()
+                              torch.from_numpy(local.target_array.astype(np.float32)), grid, geo,
+                              torch.from_numpy(np.array(clearance(local))) if loaded.net.clearance else None).numpy()
         np.testing.assert_allclose(loaded.q_values(a, task, mask=False), full, rtol=1e-5, atol=1e-5)
 
 
@@ -355,6 +357,63 @@ def test_a_network_with_reach_inputs_trains_resumes_and_stores_each_states_geome
                 same = list(range(k)) + [k, k + 1, k + 5] + ([k + 6] if statics else [])
                 np.testing.assert_allclose(got[same], want[same], rtol=1e-5, atol=1e-5)
                 assert got[k + 3] == pytest.approx(got[k] - got[k + 2], abs=1e-5)
+
+
+def test_clearance_is_each_targets_free_length_along_each_direction():
+    """Hand-derived: a target 0.05 m under a board is free for 0.05 m straight up (to one step), for 0.05 sqrt 2 along
+    the two upward diagonals in the board's plane of symmetry ... and all the way (1) where the rays miss the board; a
+    target inside an obstacle is free nowhere (0); a target 0.1 m beside a sphere is blocked toward it only."""
+    from modsyn.occupancy import CLEARANCE_DIRECTIONS, CLEARANCE_RANGE, CLEARANCE_STEP
+    from modsyn.obstacles import Sphere
+    board = Box([0.0, 0.0, 0.35], [2.0, 2.0, 0.02])  # bottom face at z = 0.34
+    task = Task((Target([0.0, 0.0, 0.29], [0, 0, 1]), Target([0.0, 0.0, 0.35], [0, 0, 1]),
+                 Target([0.0, 0.0, -0.5], [0, 0, 1])), boxes=(board,))
+    free = clearance(task) * CLEARANCE_RANGE
+    assert free.shape == (3, 26)
+    d = CLEARANCE_DIRECTIONS
+    for k in range(26):
+        want = 0.05 / d[k, 2] if d[k, 2] > 0 and 0.05 / d[k, 2] <= CLEARANCE_RANGE else CLEARANCE_RANGE
+        assert want - CLEARANCE_STEP - 1e-6 <= free[0, k] <= want + 1e-6, (d[k], free[0, k], want)  # float32
+    assert np.all(free[1] == 0.0)  # inside the board
+    assert np.all(free[2] == CLEARANCE_RANGE)  # 0.84 m below it
+    ball = Task((Target([0.3, 0.0, 0.0], [0, 0, 1]),), spheres=(Sphere([0.0, 0.0, 0.0], 0.2),))
+    free = clearance(ball)[0] * CLEARANCE_RANGE
+    toward = int(np.argmin(d[:, 0]))  # -x
+    assert 0.1 - CLEARANCE_STEP - 1e-6 <= free[toward] <= 0.1 + 1e-6
+    assert np.all(free[d[:, 0] >= 0] == CLEARANCE_RANGE)  # away from the ball and across it
+
+
+def test_a_network_gains_clearance_inputs_without_changing_a_score_and_trains_with_them(tmp_path, hebi11):
+    """`with_clearance` adds the inputs at weight 0: same Q-values as before, on any arrangement; a warm start with
+    clearance=true trains them, and its replay keeps each episode's clearance as `occupancy.clearance` gives it."""
+    from modsyn_plugins.dqn.network import save_checkpoint, with_clearance
+    rng = np.random.default_rng(4)
+    torch.manual_seed(4)
+    plain = build_universal(**FORMS["statics"]).eval()
+    wide = with_clearance(plain).eval()
+    config = dqn_train.network_config(dqn_train.Config(**FORMS["statics"]))
+    before = DQNHeuristic.with_network(plain, config)
+    after = DQNHeuristic.with_network(wide, {**config, "clearance": True})
+    task = random_task(rng, 4, 8)
+    for _ in range(5):
+        a = random_prefix(hebi11, rng)
+        np.testing.assert_allclose(after.q_values(a, task), before.q_values(a, task), rtol=1e-6, atol=1e-6)
+    save_checkpoint(tmp_path / "plain.pt", {"state_dict": plain.state_dict()}, config)
+    out = tmp_path / "run"
+    small = dict(episodes_per_batch=32, kits_per_batch=2, buffer_episodes=4000, validate_every=100000,
+                 validation_count=1, validation_evaluations=2, batch_size=32)
+    dqn_train.train(None, out, episodes=96, progress=False, init=str(tmp_path / "plain.pt"), clearance=True, **small)
+    net, record = load_network(out / "last.pt")
+    assert net.clearance and record["config"]["clearance"] is True
+    w = net.state_dict()["trunk.0.weight"]
+    assert w.shape[1] == plain.state_dict()["trunk.0.weight"].shape[1] + 26
+    assert torch.any(w[:, -26:] != 0)  # trained
+    with np.load(out / "buffer.npz") as d:
+        assert d["clearance"].shape == (len(d["lengths"]), 26)
+        assert np.all((d["clearance"] >= 0) & (d["clearance"] <= 1)) and np.any(d["clearance"] < 1)
+    with pytest.raises(ValueError, match="clearance=true is the network's form"):
+        dqn_train.train(None, tmp_path / "other", episodes=32, progress=False, init=str(out / "last.pt"),
+                        clearance=False, **small)
 
 
 def test_resume_refuses_a_crafted_checkpoint(tmp_path):

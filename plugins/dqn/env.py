@@ -12,7 +12,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from modsyn.occupancy import encoding_of, share_encodings
+from modsyn.occupancy import CLEARANCE_DIRECTIONS, clearance, encoding_of, share_encodings
 from modsyn.task import Box, Grid, Target, Task, random_task
 from modsyn.workcell import FAMILIES, generate_workcell
 
@@ -133,13 +133,18 @@ def episode_task(rng, n_obstacles: int, cfg, pool: WorkcellPool | None = None, w
 class ReplayBuffer:
     """Episodes as (kit slot, module sequence, target, obstacle encoding, reached), and with `geometry` (a width),
     the geometry inputs (`reach.geometry`) of each of the episode's states, computed once when it is stored (float32:
-    positions to a millimetre's fraction, which float16 would round to a millimetre)."""
+    positions to a millimetre's fraction, which float16 would round to a millimetre); with `clearance`, the target's
+    (`occupancy.clearance`)."""
 
-    def __init__(self, capacity: int, n_max: int, encoding: str = "overlap", geometry: int = 0):
+    def __init__(self, capacity: int, n_max: int, encoding: str = "overlap", geometry: int = 0,
+                 clearance: bool = False):
         self.encoding = encoding
-        self.KEYS = ("kits", "seqs", "lengths", "targets", "grids", "reach") + (("geometry",) if geometry else ())
+        self.KEYS = ("kits", "seqs", "lengths", "targets", "grids", "reach") + (("geometry",) if geometry else ()) \
+            + (("clearance",) if clearance else ())
         if geometry:
             self.geometry = np.zeros((capacity, n_max + 1, geometry), dtype=np.float32)
+        if clearance:
+            self.clearance = np.zeros((capacity, len(CLEARANCE_DIRECTIONS)), dtype=np.float32)
         self.kits = np.zeros(capacity, dtype=np.int64)
         self.seqs = np.full((capacity, n_max), -1, dtype=np.int16)
         self.lengths = np.zeros(capacity, dtype=np.int16)
@@ -157,6 +162,8 @@ class ReplayBuffer:
         self.seqs[i, :len(seq)] = seq
         self.lengths[i] = len(seq)
         self.targets[i] = task.target_array[0]
+        if "clearance" in self.KEYS:
+            self.clearance[i] = clearance(task)[0]
         self.grids[i] = encoding_of(task, kind=self.encoding).reshape(-1)
         self.reach[i] = reach
         self.head = (i + 1) % self.capacity
@@ -218,11 +225,13 @@ class Batch:
     seqs: np.ndarray
     lengths: np.ndarray
     geometry: object = None  # B x `reach.geometry_width`, for a network with geometry inputs
+    clearance: object = None  # B x 26 (`occupancy.clearance`), for a network that reads it
 
     def q(self, net):
         if net.architecture == "one-hot":
             return net(self.one_hot(net.n_max, net.n_modules), self.target, self.grid)
-        return net(self.sequence, self.kit, self.kit_valid, self.torque, self.target, self.grid, self.geometry)
+        return net(self.sequence, self.kit, self.kit_valid, self.torque, self.target, self.grid, self.geometry,
+                   self.clearance)
 
     def one_hot(self, n_max: int, n_modules: int):
         """B x n_max x n_modules: row i one-hot over the i-th module, zero rows after the arrangement
@@ -240,7 +249,8 @@ def used_width(kits: KitArrays) -> int:
     return int(np.flatnonzero(kits.valid.any(0)).max()) + 1
 
 
-def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int, geometry=None) -> Batch:
+def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int, geometry=None,
+               clearance=None) -> Batch:
     m = used_width(kits)
     return Batch(torch.from_numpy(sequence_features(kits, seqs, lengths, n_max)),
                  torch.from_numpy(np.ascontiguousarray(kits.features[:, :m])),
@@ -249,7 +259,8 @@ def make_batch(torch, kits: KitArrays, seqs, lengths, targets, grids, n_max: int
                  torch.from_numpy(np.asarray(targets, dtype=np.float32)),
                  torch.from_numpy(np.asarray(grids, dtype=np.float32).reshape(-1, 2, 5, 5, 5)),
                  np.asarray(seqs), np.asarray(lengths),
-                 None if geometry is None else torch.from_numpy(np.asarray(geometry, dtype=np.float32)))
+                 None if geometry is None else torch.from_numpy(np.asarray(geometry, dtype=np.float32)),
+                 None if clearance is None else torch.from_numpy(np.asarray(clearance, dtype=np.float32)))
 
 
 def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, torch,
@@ -264,6 +275,7 @@ def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, to
     done = np.zeros(B, dtype=bool)
     targets = np.array([t.target_array[0] for t in tasks], dtype=np.float32)
     grids = np.array([encoding_of(t, kind=encoding) for t in tasks])
+    free = np.array([clearance(t)[0] for t in tasks]) if getattr(net, "clearance", False) else None
     with torch.no_grad():
         while not done.all():
             idx = np.flatnonzero(~done)
@@ -274,7 +286,8 @@ def rollout(net, kits: KitArrays, tasks, n_max: int, temperature: float, rng, to
                 geometry = geometry_of(sequence_features(sub, seqs[idx], lengths[idx], n_max), lengths[idx],
                                        seqs[idx, np.maximum(lengths[idx] - 1, 0)], targets[idx],
                                        None if tables is None else tables[idx], *form)
-            q = make_batch(torch, sub, seqs[idx], lengths[idx], targets[idx], grids[idx], n_max, geometry).q(net)
+            q = make_batch(torch, sub, seqs[idx], lengths[idx], targets[idx], grids[idx], n_max, geometry,
+                           None if free is None else free[idx]).q(net)
             logits = masked(q, torch.from_numpy(mask)) / max(temperature, 1e-6)
             choice = torch.distributions.Categorical(logits=logits).sample().numpy()
             seqs[idx, lengths[idx]] = choice

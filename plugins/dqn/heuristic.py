@@ -47,7 +47,7 @@ import numpy as np
 
 from modsyn.bounds import Completions
 from modsyn.interfaces import Configurable, Option, between
-from modsyn.occupancy import encoding_of
+from modsyn.occupancy import clearance, encoding_of
 from modsyn.task import DEFAULT_WEIGHTS
 
 from .features import KitArrays, cost_scale, module_features
@@ -102,8 +102,8 @@ class LoadedNetwork:
             if not isinstance(value, bool):  # a checkpoint file's field, so refused by name
                 raise ValueError(f"{name} {value!r} is not true or false")
         self.probe, self.dives = probe, dives
-        # (task, parameter versions, targets, grid features, frozen head, targets in the base frame as numpy) of the
-        # last task scored
+        # (task, parameter versions, targets, grid features, frozen head, targets in the base frame as numpy, gravity
+        # in the base frame, the targets' clearance) of the last task scored
         self._task = None
         self._kit_part = None  # (parameter versions, the network's catalogue part)
         params = list(net.parameters())
@@ -156,7 +156,8 @@ class LoadedNetwork:
             frozen = None if self.universal else self.net.frozen(t, g)
         # gravity, -z in the world, in the base's frame (the static loads' `down`)
         down = -np.asarray(task.base, dtype=float)[2, :3] if task.base is not None else DOWN
-        self._task = (task, version, t, g, frozen, local.target_array, down)
+        free = torch.from_numpy(np.array(clearance(local))) if getattr(self.net, "clearance", False) else None
+        self._task = (task, version, t, g, frozen, local.target_array, down, free)
         return t, g, frozen
 
     def _catalogue(self):
@@ -183,7 +184,7 @@ class LoadedNetwork:
                                                        self._task[5], self.tables, *self.form, task.payload,
                                                        self._task[6]))
                 q = self.net.scores(torch.from_numpy(seq)[None], None, None, self.torque, t, g[:1], inputs,
-                                    self._catalogue())
+                                    self._catalogue(), clearance=self._task[7])
             else:
                 q = self.net.scores_of(arrangement.indices, frozen)
             if mask:

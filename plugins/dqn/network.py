@@ -19,11 +19,14 @@ from pathlib import Path
 
 from modsyn.files import atomic_write, json_text
 
+from modsyn.occupancy import CLEARANCE_DIRECTIONS
+
 from .features import FEATURES
 from .reach import KINEMATIC, geometry_width
 
 ARCHITECTURES = ("one-hot", "universal")
-OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}  # Task.occupancy (the paper's), modsyn.occupancy (exact overlap)
+OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}
+CLEARANCE_WIDTH = len(CLEARANCE_DIRECTIONS)  # Task.occupancy (the paper's), modsyn.occupancy (exact overlap)
 
 
 def _torch():
@@ -117,10 +120,12 @@ def widen_to_overlap(net):
 
 
 def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channels: int = 16, grid_shape=(5, 5, 5),
-                    kinematics: bool = False, reach: bool = False, statics: bool = False):
+                    kinematics: bool = False, reach: bool = False, statics: bool = False, clearance: bool = False):
     """`kinematics`, `reach`, `statics`: the trunk also reads the arrangement's geometry at the target
     (`reach.geometry`, computed by the caller in numpy: `scores(..., geometry=)`), appended after the rest, so
-    `with_kinematics` can add the chain summary to a trained network without changing a score."""
+    `with_kinematics` can add the chain summary to a trained network without changing a score. `clearance`: and,
+    last of all, the target's free lengths along fixed directions (`modsyn.occupancy.clearance`: `scores(...,
+    clearance=)`), so that `with_clearance` adds them to a trained network in the same way."""
     if statics and not reach:
         raise ValueError("statics=true needs reach=true: the static loads are taken in the least squares' pose")
     torch = _torch()
@@ -132,14 +137,15 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
         def __init__(self):
             super().__init__()
             self.n_max, self.kinematics, self.reach, self.statics = n_max, kinematics, reach, statics
+            self.clearance = clearance
             self.encode = nn.Sequential(nn.Linear(FEATURES, embed), nn.ReLU(), nn.Linear(embed, embed), nn.ReLU())
             self.conv = _conv(torch, OBSTACLE_INPUTS["overlap"], channels)
             with torch.no_grad():
                 n_conv = self.conv(torch.zeros(1, OBSTACLE_INPUTS["overlap"], *grid_shape)).shape[1]
             # sequence | catalogue mean, max | sums of the sequence's raw features (joints, mass, offsets) | torque
-            # check | target | obstacles
+            # check | target | obstacles | geometry | clearance
             n_in = n_max * embed + 2 * embed + FEATURES + 1 + 1 + 6 + n_conv \
-                + geometry_width(kinematics, reach, statics)
+                + geometry_width(kinematics, reach, statics) + (CLEARANCE_WIDTH if clearance else 0)
             self.trunk = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
                                        nn.Linear(hidden, hidden), nn.ReLU())
             # Q(s, m) = w . relu(A h(s) + B e(m) + b): a two-layer scorer of (state, candidate), cheap for many m
@@ -147,11 +153,12 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             self.module_to_score = nn.Linear(embed, hidden // 2, bias=False)
             self.score = nn.Linear(hidden // 2, 1)
 
-        def forward(self, sequence, kit, kit_valid, torque, target, grid, geometry=None):
+        def forward(self, sequence, kit, kit_valid, torque, target, grid, geometry=None, clearance=None):
             """sequence B x n_max x F (zero rows past the arrangement's end), kit B x M x F, kit_valid B x M,
             torque B, target B x 6, grid B x 2 x 5 x 5 x 5, geometry B x `reach.geometry_width` (`reach.geometry`, for a
-            network with geometry inputs) -> Q B x M (unmasked)."""
-            return self.scores(sequence, kit, kit_valid, torque, target, self.conv(grid), geometry)
+            network with geometry inputs), clearance B x 26 (`occupancy.clearance`, for a network that reads it)
+            -> Q B x M (unmasked)."""
+            return self.scores(sequence, kit, kit_valid, torque, target, self.conv(grid), geometry, clearance=clearance)
 
         def catalogue(self, kit, kit_valid):
             """What the scores take from the catalogue alone (B x M x F, B x M): its modules' embeddings, their mean
@@ -164,17 +171,22 @@ def build_universal(n_max: int = 16, embed: int = 64, hidden: int = 256, channel
             kit_max = torch.where(valid > 0, e_kit, torch.full_like(e_kit, -1e4)).max(1).values
             return kit_mean, kit_max, self.module_to_score(e_kit)
 
-        def scores(self, sequence, kit, kit_valid, torque, target, grid_features, geometry=None, catalogue=None):
+        def scores(self, sequence, kit, kit_valid, torque, target, grid_features, geometry=None, catalogue=None,
+                   clearance=None):
             """`forward` from the grid's convolution features (`conv`), which one task shares across every call.
             `catalogue`: `catalogue(kit, kit_valid)` computed before (kit and kit_valid are then unused). The
             sequence, torque and catalogue may have one row for all B targets: one arrangement at many targets."""
+            if self.clearance and clearance is None:
+                raise ValueError("this network reads each target's clearance (occupancy.clearance): none was given")
             kit_mean, kit_max, module_scores = catalogue if catalogue is not None else self.catalogue(kit, kit_valid)
             present = (sequence.abs().sum(-1, keepdim=True) > 0).to(sequence.dtype)
             e_seq = self.encode(sequence) * present
             reach = torch.linalg.vector_norm(sequence[..., 5:8], dim=-1).sum(1, keepdim=True)
             parts = [e_seq.flatten(1), kit_mean, kit_max, sequence.sum(1), reach, torque.reshape(-1, 1).float(),
-                     target, grid_features] + ([geometry] if self.kinematics or self.reach else [])
-            rows, per_row = target.shape[0], (6, 8)  # the target and the geometry; a search shares the rest
+                     target, grid_features] + ([geometry] if self.kinematics or self.reach else []) \
+                + ([clearance] if self.clearance else [])
+            # the target and what follows the grid (geometry, clearance) are per target; a search shares the rest
+            rows, per_row = target.shape[0], (6, *range(8, len(parts)))
             first = self.trunk[0]
             if rows > 1 and all(len(p) == 1 for i, p in enumerate(parts) if i not in per_row):
                 # one arrangement in one scene at many targets: the first layer reads the shared inputs once
@@ -200,8 +212,8 @@ def with_kinematics(net):
     inputs whose weights are 0:
     every score stays as it was, and fine-tuning learns to use them."""
     torch = _torch()
-    if net.reach:  # its last inputs are the reach inputs, which the chain summary would have to go before
-        raise ValueError("with_kinematics takes a universal network without reach inputs")
+    if net.reach or net.clearance:  # its last inputs, which the chain summary would have to go before
+        raise ValueError("with_kinematics takes a universal network without reach or clearance inputs")
     first = net.trunk[0]
     wide = build_universal(net.n_max, net.encode[0].out_features, first.out_features, net.conv[0].out_channels,
                            kinematics=True)
@@ -210,6 +222,20 @@ def with_kinematics(net):
     state["trunk.0.weight"] = torch.cat([w, torch.zeros(w.shape[0], KINEMATIC, dtype=w.dtype)], dim=1)
     wide.load_state_dict(state)
     return wide
+
+
+def with_clearance(net):
+    """A copy of a universal network that also reads each target's clearance (`modsyn.occupancy.clearance`), through
+    new last trunk inputs whose weights are 0: every score stays as it was, and fine-tuning learns to use them."""
+    torch = _torch()
+    first = net.trunk[0]
+    wide = build_universal(net.n_max, net.encode[0].out_features, first.out_features, net.conv[0].out_channels,
+                           kinematics=net.kinematics, reach=net.reach, statics=net.statics, clearance=True)
+    state = net.state_dict()
+    w = state["trunk.0.weight"]
+    state["trunk.0.weight"] = torch.cat([w, torch.zeros(w.shape[0], CLEARANCE_WIDTH, dtype=w.dtype)], dim=1)
+    wide.load_state_dict(state)
+    return wide.train(net.training)
 
 
 def masked(q, mask):
@@ -272,7 +298,8 @@ def network_from_config(cfg: dict):
         if arch == "universal":
             return build_universal(int(cfg["n_max"]), int(cfg["embed"]), int(cfg["hidden"]), int(cfg["channels"]),
                                    kinematics=bool(cfg.get("kinematics", False)), reach=bool(cfg.get("reach", False)),
-                                   statics=bool(cfg.get("statics", False)))
+                                   statics=bool(cfg.get("statics", False)),
+                                   clearance=bool(cfg.get("clearance", False)))
         if arch == "one-hot":
             return build_network(int(cfg["n_max"]), len(cfg["modules"]), tuple(int(g) for g in cfg["grid_shape"]),
                                  int(cfg["hidden"]), int(cfg["channels"]), obstacle_input(cfg))

@@ -83,6 +83,7 @@ class Config:
     kinematics: bool = False         # universal network: the trunk also reads the chain's geometry (chain_summary)
     reach: bool = False              # ... and what the arrangement reaches and can still add (reach.reach_inputs)
     statics: bool = False            # ... and how near its joints are to their peak torque (reach.static_load)
+    clearance: bool = False          # ... and how far each target is free along 26 directions (occupancy.clearance)
     hidden: int = 256
     channels: int = 16
     validation_count: int = 6
@@ -196,7 +197,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
     from .heuristic import COMBINE, DQNHeuristic, _resolve
     from .network import (OBSTACLE_INPUTS, _torch, geometry_form, load_checkpoint, load_network, masked,
-                          network_from_config, save_checkpoint, widen_to_overlap, with_kinematics)
+                          network_from_config, save_checkpoint, widen_to_overlap, with_clearance, with_kinematics)
     torch = _torch()  # on one thread
 
     reg = registry()
@@ -234,17 +235,21 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                                  f"trained for ({', '.join(known['modules'])}); name it with --set")
             if cfg.obstacles != "overlap":
                 raise ValueError(f"--init {cfg.init}: a one-hot network is fine-tuned with obstacles=overlap")
+            if cfg.clearance:
+                raise ValueError(f"--init {cfg.init}: clearance is an input of the universal network only")
             if init_net.obstacle_channels != OBSTACLE_INPUTS["overlap"]:
                 init_net = widen_to_overlap(init_net)
             cfg.n_max, cfg.hidden, cfg.channels = init_net.n_max, init_net.head[0].out_features, \
                 init_net.conv[0].out_channels
             config_blob = {**asdict(cfg), "architecture": "one-hot", "modules": list(fixed.names),
                            "grid_shape": list(init_net.grid_shape), "obstacles": "overlap"}
-        else:  # a universal network keeps its form; `kinematics` adds the chain summary to one without it
+        else:  # a universal network keeps its form; `kinematics` and `clearance` add inputs to one without them
             if cfg.kinematics and not init_net.kinematics:
                 init_net = with_kinematics(init_net)
-            cfg.kinematics = init_net.kinematics
-            for form in ("reach", "statics"):  # inputs the network cannot gain or lose: asked for, they must match
+            if cfg.clearance and not init_net.clearance:
+                init_net = with_clearance(init_net)
+            cfg.kinematics, cfg.clearance = init_net.kinematics, init_net.clearance
+            for form in ("reach", "statics", "clearance"):  # inputs it cannot gain or lose: asked for, they must match
                 if form in overrides and overrides[form] != getattr(init_net, form):
                     raise ValueError(f"--init {cfg.init}: {form}={str(getattr(init_net, form)).lower()} is the "
                                      f"network's form")
@@ -259,7 +264,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     target_net.load_state_dict(net.state_dict())
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.learning_rate)
     form = geometry_form(net)  # the geometry inputs, in `reach.geometry`'s order
-    buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles, geometry=geometry_width(*form))
+    buffer = env.ReplayBuffer(cfg.buffer_episodes, cfg.n_max, cfg.obstacles, geometry=geometry_width(*form),
+                              clearance=bool(getattr(net, "clearance", False)))
     pool = env.WorkcellPool(cfg.workcell_pool, encoding=cfg.obstacles) if cfg.workcell_share > 0 else None
     batches_alive = cfg.buffer_episodes // cfg.episodes_per_batch + 2
     store = env.KitStore(batches_alive * cfg.kits_per_batch, cfg.max_modules)
@@ -414,10 +420,11 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 reward = -scale * kits.penalty[np.arange(len(e)), action] + np.where(last_step, buffer.reach[e], 0.0)
                 targets, grids = buffer.targets[e], buffer.grids[e]
                 here, after = (buffer.geometry[e, t], buffer.geometry[e, t + 1]) if any(form) else (None, None)
-                q = env.make_batch(torch, kits, seq, t, targets, grids, cfg.n_max, here).q(net)
+                free = buffer.clearance[e] if "clearance" in buffer.KEYS else None
+                q = env.make_batch(torch, kits, seq, t, targets, grids, cfg.n_max, here, free).q(net)
                 q_sa = q.gather(1, torch.from_numpy(action)[:, None]).squeeze(1)
                 with torch.no_grad():
-                    nxt = env.make_batch(torch, kits, seq, t + 1, targets, grids, cfg.n_max, after)
+                    nxt = env.make_batch(torch, kits, seq, t + 1, targets, grids, cfg.n_max, after, free)
                     mask = torch.from_numpy(np.ascontiguousarray(masks(kits, seq, t + 1)[:, :env.used_width(kits)]))
                     choice = masked(nxt.q(net), mask).argmax(1, keepdim=True)
                     bootstrap = nxt.q(target_net).gather(1, choice).squeeze(1)
