@@ -20,7 +20,6 @@ import time
 import numpy as np
 
 from modsyn.evaluation import EvaluatorStack, default_evaluators
-from modsyn.moduleset import ModuleSet
 from modsyn.registry import registry
 from modsyn.search import Budget, search
 from modsyn.synthetic import random_kit
@@ -43,12 +42,13 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--searches", default="algorithm1,dives")
     ap.add_argument("--cost-share", type=float, default=1.0, help="the dqn heuristic's cost_share")
-    ap.add_argument("--kit", action="append", default=[], help="a catalogue file to search instead (repeatable)")
+    ap.add_argument("--kit", action="append", default=[], help="a catalogue (file or installed name) to search instead "
+                                                               "(repeatable)")
     args = ap.parse_args()
     reg = registry()
     kits_rng, tasks_rng = np.random.default_rng([99, 1]), np.random.default_rng(99)
     if args.kit:
-        kits = [ModuleSet.load(path) for path in args.kit for _ in range(args.count)]
+        kits = [reg.module_set(name) for name in args.kit for _ in range(args.count)]  # a file, or an installed name
     else:
         kits = [random_kit(kits_rng, f"dev-kit-{i}") for i in range(args.count)]
     tasks = [random_task(tasks_rng, 10, 10, name=f"dev-{i}") for i in range(len(kits))]

@@ -416,6 +416,27 @@ def test_a_network_gains_clearance_inputs_without_changing_a_score_and_trains_wi
                         clearance=False, **small)
 
 
+def test_near_surface_targets_lie_just_outside_an_obstacles_face():
+    """near_surface=1: every training scene with an obstacle gets its target NEAR_SURFACE outside one of its boxes
+    (distance to the nearest box, computed here by clamping), never inside one, in the targets' workspace."""
+    cfg = dqn_train.Config(near_surface=1.0)
+    rng = np.random.default_rng(3)
+    moved = 0
+    for _ in range(200):
+        task = env.episode_task(rng, 10, cfg)
+        boxes = [o for o in task.obstacles if o.kind == "box"]
+        if not boxes:
+            continue
+        p = task.targets[0].position
+        gaps = []
+        for b in boxes:
+            local = np.asarray(b.rotation).T @ (p - np.asarray(b.center))
+            gaps.append(np.linalg.norm(local - np.clip(local, -np.asarray(b.size) / 2, np.asarray(b.size) / 2)))
+        assert min(gaps) > 0 and np.all(np.abs(p) <= 1.0)
+        moved += min(gaps) <= env.NEAR_SURFACE[1] + 1e-9
+    assert moved >= 150  # nearly every scene has an obstacle; a few draws may all fail
+
+
 def test_resume_refuses_a_crafted_checkpoint(tmp_path):
     import os
     marker = "/tmp/modsyn-pwned"

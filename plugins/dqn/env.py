@@ -80,6 +80,33 @@ def random_boxes(rng, count: int, target: np.ndarray) -> tuple[Box, ...]:
     return tuple(boxes)
 
 
+NEAR_SURFACE = (0.005, 0.06)  # m: how far outside an obstacle's face a near-surface target lies
+
+
+def near_surface_target(rng, task: Task, tries: int = 20) -> Target | None:
+    """A target just outside a face of one of the task's boxes (its voxels included): faces drawn by area, the point
+    uniform on the face and `NEAR_SURFACE` outside it, the axis as `random_target`'s. In the workspace targets are
+    drawn from, clear of the base, inside no obstacle; None where the scene has no box or `tries` draws all fail.
+    Uniform targets rarely fall there (one of a hundred training episodes within 6 cm of an obstacle), yet one such
+    target of ten is where a protocol task is decided (docs/any-kit.md, "Clearance")."""
+    boxes = [o for o in task.obstacles if o.kind == "box"]
+    for _ in range(tries if boxes else 0):
+        box = boxes[int(rng.integers(len(boxes)))]
+        size = np.asarray(box.size, dtype=float)
+        areas = np.array([size[1] * size[2], size[0] * size[2], size[0] * size[1]])
+        axis = int(rng.choice(3, p=areas / areas.sum()))
+        local = rng.uniform(-size / 2, size / 2)
+        local[axis] = rng.choice([-1.0, 1.0]) * (size[axis] / 2 + rng.uniform(*NEAR_SURFACE))
+        p = np.asarray(box.center) + np.asarray(box.rotation) @ local
+        if np.any(np.abs(p) > 1.0) or np.linalg.norm(p) < BASE_CLEARANCE or inside_obstacle(task, p):
+            continue
+        while True:
+            n = rng.uniform(-1.0, 1.0, 3)
+            if np.linalg.norm(n) >= 1e-3:
+                return Target(p, n)
+    return None
+
+
 class WorkcellPool:
     """Scenes of the workcell families (`modsyn.workcell`: shelves, tables, bins, walls, random shapes), each with
     targets a witness arm of the episode's catalogue reaches. Building one takes 0.05-0.2 s, too long for every
@@ -115,15 +142,21 @@ class WorkcellPool:
 
 def episode_task(rng, n_obstacles: int, cfg, pool: WorkcellPool | None = None, workcell_share: float = 0.0) -> Task:
     """One target in a protocol scene (random voxels), or, with probability `cfg.boxes_share`, among random boxes, or
-    with probability `workcell_share`, a workcell scene of the pool with one of its targets."""
+    with probability `workcell_share`, a workcell scene of the pool with one of its targets. With probability
+    `cfg.near_surface`, a protocol or box scene's target is moved just outside one of its obstacles' faces
+    (`near_surface_target`)."""
     task = random_task(rng, 1, n_obstacles)
     u = rng.random()
     if pool is not None and pool.tasks and u < workcell_share:
-        task = pool.draw(rng)
-    elif u < workcell_share + cfg.boxes_share:
-        p = task.targets[0].position
-        count = int(rng.integers(0, n_obstacles // 2 + 1))  # the curriculum's obstacle count holds here too
-        task = Task(task.targets, Grid(), random_boxes(rng, count, p))
+        task = pool.draw(rng)  # its targets are a witness arm's: kept
+    else:
+        if u < workcell_share + cfg.boxes_share:
+            p = task.targets[0].position
+            count = int(rng.integers(0, n_obstacles // 2 + 1))  # the curriculum's obstacle count holds here too
+            task = Task(task.targets, Grid(), random_boxes(rng, count, p))
+        if cfg.near_surface and rng.random() < cfg.near_surface:
+            near = near_surface_target(rng, task)
+            task = task if near is None else Task((near,), task.grid, task.boxes)
     return share_encodings(task, Task(task.targets, task.grid, task.boxes, spheres=task.spheres,
                                       cylinders=task.cylinders, w_joints=cfg.w_joints, w_mass=cfg.w_mass,
                                       restarts=cfg.ik_restarts))

@@ -67,6 +67,7 @@ class Config:
     max_obstacles: int = 10
     boxes_share: float = 0.4         # share of scenes made of random boxes (thin boards included), not voxels
     workcell_share: float = 0.0      # share of scenes from the workcell families (at full curriculum scale)
+    near_surface: float = 0.0        # share of other scenes whose target lies just outside an obstacle's face
     workcell_pool: int = 256         # workcell scenes kept to draw from ...
     workcell_refresh: int = 2        # ... of which this many are replaced per batch
     obstacles: str = "overlap"       # the obstacle encoding the network sees (modsyn.occupancy.ENCODINGS)
