@@ -5,7 +5,7 @@ protocol task each (`random_task(default_rng(99), 10 targets, up to 10 voxels)`)
 most --evaluations). Prints found, median and mean evaluations to first, mean time to first, per search.
 
     python bench/dev_kits.py WEIGHTS [--count 10] [--evaluations N] [--searches algorithm1,probe,dives,genetic]
-                                     [--cost-share 1] [--kit FILE ...]
+                                     [--cost-share 1] [--explore K] [--kit FILE ...]
 
 `--kit FILE` (repeatable) searches those catalogues instead, --count tasks each (same task stream): kits of other
 kinds than the generator's (imported from HRDF or Timor files, written by hand) that no benchmark uses, because 60
@@ -42,6 +42,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--searches", default="algorithm1,dives")
     ap.add_argument("--cost-share", type=float, default=1.0, help="the dqn heuristic's cost_share")
+    ap.add_argument("--explore", type=int, default=0, help="the best-first searches' explore option")
     ap.add_argument("--kit", action="append", default=[], help="a catalogue (file or installed name) to search instead "
                                                                "(repeatable)")
     args = ap.parse_args()
@@ -55,6 +56,8 @@ def main() -> None:
     heuristic = reg.heuristic("dqn", weights=args.weights, cost_share=args.cost_share)
     for name in args.searches.split(","):
         searcher, options, guided = SEARCHES[name]
+        if searcher in ("best-first", "anytime"):
+            options = {**options, "explore": args.explore}
         found, t0, per_kit = [], time.perf_counter(), {}
         for ms, task in zip(kits, tasks):
             stack = EvaluatorStack([reg.evaluator(e) for e in default_evaluators(ms, task)])

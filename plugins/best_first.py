@@ -49,13 +49,21 @@ PROBE_HELP = ("first follow the heuristic's best child from the root to one comp
               "(default: as the heuristic asks, e.g. the network's file; else off, Algorithm 1)")
 DIVES_HELP = ("dives: probe, then let the best open node start the next probe, and so on, so that every robot "
               "evaluated follows at most one path of expansions (default: as the heuristic asks; else off)")
+EXPLORE_HELP = ("with dives, every k-th dive starts from the best open node of one depth, the depths in turn "
+                "(0: never)")
 
 
 class Frontier:
     """The heuristic-ordered open set, with the bound of every open node kept beside it (lazily deleted)."""
 
-    def __init__(self, ctx, pruner: Pruner, prune: bool, counts: dict, probe: bool = False, dives: bool = False):
+    def __init__(self, ctx, pruner: Pruner, prune: bool, counts: dict, probe: bool = False, dives: bool = False,
+                 explore: int = 0):
         self.ctx, self.pruner, self.prune, self.counts, self.dives = ctx, pruner, prune, counts, dives
+        # `explore` k: every k-th dive starts from the best open node of one depth, the depths taken in turn, so a
+        # heuristic that rates one branch above every other cannot keep all dives in it. `levels` holds the heap's
+        # entries again by depth; an entry taken from one is left in the other and skipped there (it is closed)
+        self.explore, self.dives_started, self.level_turn = explore, 0, 0
+        self.levels: dict[int, list] = {}
         self.order = itertools.count()  # ties pop first-in first-out, so equal h values keep a deterministic order
         root = Arrangement(ctx.module_set)
         self.heap = [(0.0, next(self.order), root, pruner.root_bound())]
@@ -75,7 +83,25 @@ class Frontier:
         return self.bounds[0][0] if self.bounds else math.inf
 
     def __bool__(self) -> bool:
+        self._drop_closed(self.heap)
         return bool(self.heap) or self.next is not None
+
+    def _drop_closed(self, heap) -> None:
+        while heap and heap[0][1] in self.closed:
+            heapq.heappop(heap)
+
+    def _next_start(self):
+        """The node the next dive starts from: the best open one, or with `explore`, every k-th time, the best open
+        one of the next depth that has any."""
+        self.dives_started += 1
+        if self.explore and self.dives_started % self.explore == 0:
+            depths = sorted(d for d, heap in self.levels.items() if (self._drop_closed(heap), heap)[1])
+            if depths:
+                depth = next((d for d in depths if d > self.level_turn), depths[0])
+                self.level_turn = depth
+                return heapq.heappop(self.levels[depth])
+        self._drop_closed(self.heap)
+        return heapq.heappop(self.heap) if self.heap else None
 
     def step(self):
         """Pop one node and evaluate or expand it; returns the evaluation, or None after an expansion (or when a
@@ -84,12 +110,13 @@ class Frontier:
         if probing:
             (_, order, node, bound), self.next = self.next, None
         else:
+            self._drop_closed(self.heap)
             _, order, node, bound = heapq.heappop(self.heap)
         try:
             return self._step(probing, order, node, bound)
         finally:
-            if self.dives and probing and self.next is None and self.heap:  # the dive ended: the best open node
-                self.next = heapq.heappop(self.heap)                          # starts the next one
+            if self.dives and probing and self.next is None:  # the dive ended: the best open node starts the next
+                self.next = self._next_start()
 
     def _step(self, probing, order, node, bound):
         if self.prune and bound >= self.incumbent() - TOL:
@@ -119,6 +146,8 @@ class Frontier:
             for e in entries:
                 if e is not self.next:
                     heapq.heappush(self.heap, e)
+                    if self.explore:
+                        heapq.heappush(self.levels.setdefault(len(e[2]), []), e)
                 heapq.heappush(self.bounds, (e[3], e[1]))
         self.closed.add(order)
         return None
@@ -212,12 +241,14 @@ class BestFirst(Configurable):
     options = {"bound": Option(False, bool, "bounded best-first: drop nodes that fail a necessary check or cannot "
                                             "beat the incumbent's cost"),
                "probe": Option(None, bool, PROBE_HELP),
-               "dives": Option(None, bool, DIVES_HELP)}
+               "dives": Option(None, bool, DIVES_HELP),
+               "explore": Option(0, int, EXPLORE_HELP, at_least(0))}
 
-    def __init__(self, registry=None, *, bound, probe, dives):
+    def __init__(self, registry=None, *, bound, probe, dives, explore=0):
         self.bound = bound
         self.probe = probe
         self.dives = dives
+        self.explore = explore
 
     def _setup(self, ctx):
         if ctx.heuristic is None:
@@ -238,7 +269,7 @@ class BestFirst(Configurable):
 
     def _frontier(self, ctx, pruner, prune, counts) -> "Frontier":
         dives = self._asks(ctx, "dives")
-        return Frontier(ctx, pruner, prune, counts, dives or self._asks(ctx, "probe"), dives)
+        return Frontier(ctx, pruner, prune, counts, dives or self._asks(ctx, "probe"), dives, self.explore)
 
     def run(self, ctx):
         pruner, counts = self._setup(ctx)
@@ -267,10 +298,12 @@ class Anytime(BestFirst):
         "prove": Option(False, bool, "add the sweep, with at least 4 evaluations per turn, to close the gap sooner"),
         "probe": Option(None, bool, PROBE_HELP),
         "dives": Option(None, bool, DIVES_HELP),
+        "explore": Option(0, int, EXPLORE_HELP, at_least(0)),
     }
 
-    def __init__(self, registry=None, *, improve, restart, frontier_share, sweep_share, prove, probe, dives):
-        super().__init__(registry, bound=True, probe=probe, dives=dives)
+    def __init__(self, registry=None, *, improve, restart, frontier_share, sweep_share, prove, probe, dives,
+                 explore=0):
+        super().__init__(registry, bound=True, probe=probe, dives=dives, explore=explore)
         parts = [p.strip() for p in improve.split(",") if p.strip()] + (["sweep"] if prove else [])
         self.improve = tuple(p for p in IMPROVERS if p in parts)
         self.restart = restart
@@ -320,7 +353,7 @@ class Anytime(BestFirst):
                     ctx.stats["neighbourhoods"] += 1
                 if self.restart and "frontier" in self.improve:
                     dives = self._asks(ctx, "dives")  # dives order every open set; the probe is the first one's
-                    frontier[0] = Frontier(ctx, pruner, True, counts, dives, dives)
+                    frontier[0] = Frontier(ctx, pruner, True, counts, dives, dives, self.explore)
                     ctx.stats["restarts"] += 1
             while queue and (queue[-1] in ctx.cache or ctx.task.cost(queue[-1]) >= c_star - TOL):
                 queue.pop()

@@ -748,6 +748,54 @@ def test_dives_start_each_probe_from_the_best_open_node_and_a_network_file_can_a
         DQNHeuristic(weights=hebi11_weights(tmp_path, dives=1)).wants_dives(hebi11, task)
 
 
+def test_explore_starts_every_kth_dive_from_the_best_open_node_of_the_next_depth(hebi11):
+    """`explore=2` with dives: the robots evaluated are the greedy descents from the root, then alternately from the
+    best open node and from the best open node of the next depth that has one (1, then 2, ...), worked out here from
+    the heuristic's own scores; `explore=0` is plain dives."""
+    from modsyn.bounds import Pruner
+    task = random_task(np.random.default_rng(12), 6, 4)
+    stack = EvaluatorStack([registry().evaluator("casadi-ik")])
+    heuristic = DQNHeuristic(weights="hebi-11")
+    pruner = Pruner(task, hebi11, stack.names)
+    open_nodes = []  # (h, push order, node), as the heaps hold them
+
+    def descend(node):
+        while not node.complete:
+            kids = [c for c, *_ in pruner.expand(node)]
+            h = heuristic.score(node, kids, task)
+            best = int(np.argmax(h))
+            open_nodes.extend((float(v), len(open_nodes), k) for i, (v, k) in enumerate(zip(h, kids)) if i != best)
+            node = kids[best]
+        return node
+
+    def take(entries):
+        start = min(entries, key=lambda e: (-e[0], e[1]))
+        open_nodes.remove(start)
+        return start[2]
+
+    expected, depth, depths = [descend(Arrangement(hebi11))], 0, []
+    for dive in range(1, 5):
+        if dive % 2:
+            expected.append(descend(take(open_nodes)))
+        else:
+            depth = min(len(e[2]) for e in open_nodes if len(e[2]) > depth)
+            depths.append(depth)
+            expected.append(descend(take([e for e in open_nodes if len(e[2]) == depth])))
+    assert depths[0] == 1 and depths[1] > 1  # the root's children first
+
+    def evaluated(**options):
+        seen = {}
+        search(task, hebi11, registry().searcher("best-first", dives=True, **options), stack, heuristic,
+               Budget(evaluations=5), on_progress=lambda ctx: seen.setdefault("ctx", ctx))
+        return list(seen["ctx"].cache)
+
+    assert evaluated(explore=2) == expected
+    plain = evaluated(explore=0)
+    assert plain == evaluated() and plain[:2] == expected[:2] and plain != expected  # the same until an explore dive
+    with pytest.raises(ValueError, match="explore"):
+        registry().searcher("best-first", explore=-1)
+
+
 def test_validation_compares_checkpoints_under_the_search_it_names(hebi11, tmp_path):
     """`validate` runs Algorithm 1, or best-first with dives when told (`validation_dives`), whatever the network's
     file asks for: every checkpoint of a run is compared under the same search."""

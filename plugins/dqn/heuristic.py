@@ -35,8 +35,9 @@ catalogue may ship two networks of its own, one per kind of scene (`scene_of`): 
 scenes, the paper's, and `NAME-workcells` for tasks with obstacle shapes of their own (shelves, tables, bins, walls,
 CoBRA's boxes: docs/workcells.md), fine-tuned from the first on a mix of both. Each is the better one on its kind
 (BENCHMARKS.md, "Workcells"), so a task gets the network of its kind; `weights=` overrides the choice.
-Full-pose targets are seen by their position and tool axis (the z axis of their orientation): no network has been
-trained on orientations yet.
+A universal network trained with `clearance` also reads each target's free lengths to the obstacles around it
+(`modsyn.occupancy.clearance`, computed once per task in the base's frame). Full-pose targets are seen by their
+position and tool axis (the z axis of their orientation): no network has been trained on orientations yet.
 """
 from __future__ import annotations
 
