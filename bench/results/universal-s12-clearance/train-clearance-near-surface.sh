@@ -1,0 +1,5 @@
+#!/bin/bash
+# session 12, code of commit ce76e2f: the shipped universal network (session 11) gains clearance inputs (at weight 0) and is fine-tuned with session 11s options and 30 % near-surface targets
+cd WORKTREE && . VENV/bin/activate
+export PYTHONPATH=WORKTREE OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+exec modsyn train --minutes 100 --seed 5 --init universal --out RUN --option combine=min --option kits_per_batch=16 --option learning_rate=0.00025 --option temperature_start=0.1 --option random_robots_start=0.3 --option validation_count=10 --option cost_cap=0.75 --option kit_pedestals=0.5 --option kit_torque_share=0.5 --option clearance=true --option near_surface=0.3 "$@"
