@@ -154,10 +154,9 @@ def share_encodings(source, task):
 
 
 # -- clearance: what the grid cannot say about a target ---------------------------------------------------------------
-# A target 1.4 cm under a voxel looks, on the network's 0.25 m grid, like one beside it: both are "next to an occupied
-# voxel". Only the first can be reached by a tool that comes from below and by no other, and that is where the
-# universal network's searches got stuck (docs/any-kit.md, "Clearance"). So a network may also read, per target, how
-# far it is free along fixed directions.
+# A target 1.4 cm under a voxel looks, on the network's 0.25 m grid, like one 20 cm beside it: both are next to an
+# occupied voxel, but only a tool coming from below reaches the first, and such targets are where searches got stuck
+# (docs/any-kit.md, "Clearance"). So a network may also read, per target, how far it is free along fixed directions.
 
 CLEARANCE_DIRECTIONS = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
 CLEARANCE_DIRECTIONS /= np.linalg.norm(CLEARANCE_DIRECTIONS, axis=1, keepdims=True)

@@ -95,7 +95,9 @@ class Frontier:
         one of the next depth that has any."""
         self.dives_started += 1
         if self.explore and self.dives_started % self.explore == 0:
-            depths = sorted(d for d, heap in self.levels.items() if (self._drop_closed(heap), heap)[1])
+            for heap in self.levels.values():
+                self._drop_closed(heap)
+            depths = sorted(d for d, heap in self.levels.items() if heap)
             if depths:
                 depth = next((d for d in depths if d > self.level_turn), depths[0])
                 self.level_turn = depth

@@ -25,8 +25,8 @@ from .features import FEATURES
 from .reach import KINEMATIC, geometry_width
 
 ARCHITECTURES = ("one-hot", "universal")
-OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}
-CLEARANCE_WIDTH = len(CLEARANCE_DIRECTIONS)  # Task.occupancy (the paper's), modsyn.occupancy (exact overlap)
+OBSTACLE_INPUTS = {"centres": 1, "overlap": 2}  # Task.occupancy (the paper's), modsyn.occupancy (exact overlap)
+CLEARANCE_WIDTH = len(CLEARANCE_DIRECTIONS)
 
 
 def _torch():
