@@ -485,7 +485,8 @@ def test_the_widened_paper_network_scores_protocol_tasks_as_before_and_sees_a_th
     board = Task(TASK.targets, Grid(), (Box([0.0, 0.0, 0.31], [1.2, 1.2, 0.02]),))  # voxel centres: z = 0.25, 0.5
     a = Arrangement(hebi11)
     np.testing.assert_array_equal(old.q_values(a, board), old.q_values(a, free))  # the paper's input misses it
-    assert np.abs(new.q_values(a, board) - new.q_values(a, free))[:, a.valid_next()].max() > 1e-3
+    valid = a.valid_next()  # masked columns are -inf in both: compare the valid ones only
+    assert np.abs(new.q_values(a, board)[:, valid] - new.q_values(a, free)[:, valid]).max() > 1e-3
     wide = widen_to_overlap(net)
     grid = torch.from_numpy(np.array(encoding_of(board.in_base_frame())))[None]
     one_hot = torch.from_numpy(np.array(a.one_hot))[None]
