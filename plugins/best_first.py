@@ -49,8 +49,8 @@ PROBE_HELP = ("first follow the heuristic's best child from the root to one comp
               "(default: as the heuristic asks, e.g. the network's file; else off, Algorithm 1)")
 DIVES_HELP = ("dives: probe, then let the best open node start the next probe, and so on, so that every robot "
               "evaluated follows at most one path of expansions (default: as the heuristic asks; else off)")
-EXPLORE_HELP = ("with dives, every k-th dive starts from the best open node of one depth, the depths in turn "
-                "(0: never)")
+EXPLORE = Option(0, int, "with dives, every k-th dive starts from the best open node of one depth, the depths in "
+                         "turn (0: never)", at_least(0))
 
 
 class Frontier:
@@ -244,7 +244,7 @@ class BestFirst(Configurable):
                                             "beat the incumbent's cost"),
                "probe": Option(None, bool, PROBE_HELP),
                "dives": Option(None, bool, DIVES_HELP),
-               "explore": Option(0, int, EXPLORE_HELP, at_least(0))}
+               "explore": EXPLORE}
 
     def __init__(self, registry=None, *, bound, probe, dives, explore=0):
         self.bound = bound
@@ -300,7 +300,7 @@ class Anytime(BestFirst):
         "prove": Option(False, bool, "add the sweep, with at least 4 evaluations per turn, to close the gap sooner"),
         "probe": Option(None, bool, PROBE_HELP),
         "dives": Option(None, bool, DIVES_HELP),
-        "explore": Option(0, int, EXPLORE_HELP, at_least(0)),
+        "explore": EXPLORE,
     }
 
     def __init__(self, registry=None, *, improve, restart, frontier_share, sweep_share, prove, probe, dives,

@@ -706,38 +706,55 @@ def test_a_probe_first_evaluates_the_heuristics_greedy_path_and_a_network_file_c
         DQNHeuristic(weights=hebi11_weights(tmp_path, probe="yes")).wants_probe(hebi11, task)
 
 
+DIVES_TASK = random_task(np.random.default_rng(12), 6, 4)
+
+
+class GreedyDives:
+    """The dives best-first should make, worked out from the heuristic's own scores: `descend` follows the best child
+    (the first of equals) to a complete robot and leaves its siblings in `open` as (h, push order, node), as the
+    search's heaps hold them; `take` removes the best of some open entries (highest h, first pushed)."""
+
+    def __init__(self, ms, task, heuristic, stack):
+        from modsyn.bounds import Pruner
+        self.task, self.heuristic, self.pruner, self.open = task, heuristic, Pruner(task, ms, stack.names), []
+
+    def descend(self, node):
+        while not node.complete:
+            kids = [c for c, *_ in self.pruner.expand(node)]
+            h = self.heuristic.score(node, kids, self.task)
+            best = int(np.argmax(h))
+            self.open.extend((float(v), len(self.open), k) for i, (v, k) in enumerate(zip(h, kids)) if i != best)
+            node = kids[best]
+        return node
+
+    def take(self, entries):
+        start = min(entries, key=lambda e: (-e[0], e[1]))
+        self.open.remove(start)
+        return start[2]
+
+
+def evaluated_robots(ms, task, stack, heuristic, evaluations, **options):
+    """The robots best-first with these options evaluates, in order, within `evaluations`."""
+    seen = {}
+    search(task, ms, registry().searcher("best-first", **options), stack, heuristic, Budget(evaluations=evaluations),
+           on_progress=lambda ctx: seen.setdefault("ctx", ctx))
+    return list(seen["ctx"].cache)
+
+
 def test_dives_start_each_probe_from_the_best_open_node_and_a_network_file_can_ask_for_them(hebi11, tmp_path):
     """With `dives`, the robots best-first evaluates are the greedy descents (worked out here from the heuristic's
     own scores): the first from the root, the next from the best node left open by the first (siblings of its path,
     first of equals as the heap orders them), and so on. A network's file may ask for dives; an option overrides it;
     a bad value is refused."""
-    from modsyn.bounds import Pruner
-    task = random_task(np.random.default_rng(12), 6, 4)
+    task, heuristic = DIVES_TASK, DQNHeuristic(weights="hebi-11")
     stack = EvaluatorStack([registry().evaluator("casadi-ik")])
-    heuristic = DQNHeuristic(weights="hebi-11")
-    pruner = Pruner(task, hebi11, stack.names)
-    open_nodes = []  # (h, push order, node), as the heap holds them
-
-    def descend(node):
-        while not node.complete:
-            kids = [c for c, *_ in pruner.expand(node)]
-            h = heuristic.score(node, kids, task)
-            best = int(np.argmax(h))  # the first of equals
-            open_nodes.extend((float(v), len(open_nodes), k) for i, (v, k) in enumerate(zip(h, kids)) if i != best)
-            node = kids[best]
-        return node
-
-    expected = [descend(Arrangement(hebi11))]
+    dives = GreedyDives(hebi11, task, heuristic, stack)
+    expected = [dives.descend(Arrangement(hebi11))]
     for _ in range(3):
-        start = min(open_nodes, key=lambda e: (-e[0], e[1]))
-        open_nodes.remove(start)
-        expected.append(descend(start[2]))
+        expected.append(dives.descend(dives.take(dives.open)))
 
     def evaluated(h, **options):
-        seen = {}
-        search(task, hebi11, registry().searcher("best-first", **options), stack, h, Budget(evaluations=4),
-               on_progress=lambda ctx: seen.setdefault("ctx", ctx))
-        return list(seen["ctx"].cache)
+        return evaluated_robots(hebi11, task, stack, h, 4, **options)
 
     assert evaluated(heuristic, dives=True) == expected
     assert evaluated(heuristic) == evaluated(heuristic, dives=False) != expected  # hebi-11's file asks for none
@@ -753,42 +770,21 @@ def test_explore_starts_every_kth_dive_from_the_best_open_node_of_the_next_depth
     """`explore=2` with dives: the robots evaluated are the greedy descents from the root, then alternately from the
     best open node and from the best open node of the next depth that has one (1, then 2, ...), worked out here from
     the heuristic's own scores; `explore=0` is plain dives."""
-    from modsyn.bounds import Pruner
-    task = random_task(np.random.default_rng(12), 6, 4)
+    task, heuristic = DIVES_TASK, DQNHeuristic(weights="hebi-11")
     stack = EvaluatorStack([registry().evaluator("casadi-ik")])
-    heuristic = DQNHeuristic(weights="hebi-11")
-    pruner = Pruner(task, hebi11, stack.names)
-    open_nodes = []  # (h, push order, node), as the heaps hold them
-
-    def descend(node):
-        while not node.complete:
-            kids = [c for c, *_ in pruner.expand(node)]
-            h = heuristic.score(node, kids, task)
-            best = int(np.argmax(h))
-            open_nodes.extend((float(v), len(open_nodes), k) for i, (v, k) in enumerate(zip(h, kids)) if i != best)
-            node = kids[best]
-        return node
-
-    def take(entries):
-        start = min(entries, key=lambda e: (-e[0], e[1]))
-        open_nodes.remove(start)
-        return start[2]
-
-    expected, depth, depths = [descend(Arrangement(hebi11))], 0, []
+    dives = GreedyDives(hebi11, task, heuristic, stack)
+    expected, depth, depths = [dives.descend(Arrangement(hebi11))], 0, []
     for dive in range(1, 5):
         if dive % 2:
-            expected.append(descend(take(open_nodes)))
+            expected.append(dives.descend(dives.take(dives.open)))
         else:
-            depth = min(len(e[2]) for e in open_nodes if len(e[2]) > depth)
+            depth = min(len(e[2]) for e in dives.open if len(e[2]) > depth)
             depths.append(depth)
-            expected.append(descend(take([e for e in open_nodes if len(e[2]) == depth])))
+            expected.append(dives.descend(dives.take([e for e in dives.open if len(e[2]) == depth])))
     assert depths[0] == 1 and depths[1] > 1  # the root's children first
 
     def evaluated(**options):
-        seen = {}
-        search(task, hebi11, registry().searcher("best-first", dives=True, **options), stack, heuristic,
-               Budget(evaluations=5), on_progress=lambda ctx: seen.setdefault("ctx", ctx))
-        return list(seen["ctx"].cache)
+        return evaluated_robots(hebi11, task, stack, heuristic, 5, dives=True, **options)
 
     assert evaluated(explore=2) == expected
     plain = evaluated(explore=0)

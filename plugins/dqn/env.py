@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from modsyn.occupancy import CLEARANCE_DIRECTIONS, clearance, encoding_of, share_encodings
-from modsyn.task import Box, Grid, Target, Task, random_task
+from modsyn.task import Box, Grid, Target, Task, random_target, random_task
 from modsyn.workcell import FAMILIES, generate_workcell
 
 from .features import FEATURES, KitArrays, masks
@@ -87,8 +87,8 @@ def near_surface_target(rng, task: Task, tries: int = 20) -> Target | None:
     """A target just outside a face of one of the task's boxes (its voxels included): faces drawn by area, the point
     uniform on the face and `NEAR_SURFACE` outside it, the axis as `random_target`'s. In the workspace targets are
     drawn from, clear of the base, inside no obstacle; None where the scene has no box or `tries` draws all fail.
-    Uniform targets rarely fall there (one of a hundred training episodes within 6 cm of an obstacle), yet one such
-    target of ten is where a protocol task is decided (docs/any-kit.md, "Clearance")."""
+    Uniform targets rarely fall there (one of a hundred training episodes within 6 cm of an obstacle), yet the
+    benchmark's sets that every method misses have such a target (docs/any-kit.md, "Clearance")."""
     boxes = [o for o in task.obstacles if o.kind == "box"]
     for _ in range(tries if boxes else 0):
         box = boxes[int(rng.integers(len(boxes)))]
@@ -100,10 +100,7 @@ def near_surface_target(rng, task: Task, tries: int = 20) -> Target | None:
         p = np.asarray(box.center) + np.asarray(box.rotation) @ local
         if np.any(np.abs(p) > 1.0) or np.linalg.norm(p) < BASE_CLEARANCE or inside_obstacle(task, p):
             continue
-        while True:
-            n = rng.uniform(-1.0, 1.0, 3)
-            if np.linalg.norm(n) >= 1e-3:
-                return Target(p, n)
+        return Target(p, random_target(rng).axis)
     return None
 
 
