@@ -86,6 +86,15 @@ def own_weights(module_set, scene: str = "protocol") -> Path | None:
     return path
 
 
+def universal_refusal(n_max: int, module_set) -> str | None:
+    """Why a universal network whose state holds `n_max` modules cannot score this catalogue (None: it can). The
+    rule's one home: `modsyn search`'s default and loading a network both ask it."""
+    if module_set.n_max > n_max:
+        return f"the universal network takes catalogues of n_max <= {n_max}; set {module_set.name} has n_max " \
+               f"{module_set.n_max}"
+    return None
+
+
 def _resolve(weights) -> Path:
     """A `weights` option: a path, or the name of shipped weights (e.g. `universal`)."""
     p = Path(str(weights))
@@ -118,9 +127,9 @@ class LoadedNetwork:
                                      config.get("w_joints", DEFAULT_WEIGHTS["joints"]),
                                      config.get("w_mass", DEFAULT_WEIGHTS["mass"]))
         if self.universal:
-            if module_set.n_max > net.n_max:
-                raise ValueError(f"the universal network takes catalogues of n_max <= {net.n_max}; set "
-                                 f"{module_set.name} has n_max {module_set.n_max}")
+            refusal = universal_refusal(net.n_max, module_set)
+            if refusal:
+                raise ValueError(refusal)
             torch = _torch()
             kit = KitArrays.of(module_set, 0.0, 0.0)
             self.kit = torch.from_numpy(kit.features)[None]
@@ -235,7 +244,8 @@ class DQNHeuristic(Configurable):
         path = weights_path(UNIVERSAL)
         if not path.exists():
             return False
-        return module_set.n_max <= json.loads(path.with_suffix(".json").read_text())["config"]["n_max"]
+        n_max = json.loads(path.with_suffix(".json").read_text())["config"]["n_max"]
+        return universal_refusal(n_max, module_set) is None
 
     @classmethod
     def train(cls, **kwargs):
