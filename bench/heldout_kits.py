@@ -6,8 +6,12 @@
   (1.4 kg, 60 Nm, +-2.8 rad, 8 cm tall) and a light wrist actuator (0.45 kg, 9 Nm, +-2.0 rad); round links of 0.30,
   0.45 and 0.60 m with an 8 cm offset, one of them turned by -pi/2; a 90 degree elbow; a 0.35 kg gripper 0.12 m long.
   Torque limits checked.
+- `handmade-dev-b.json`: a second hand-written kit, for development only (choosing among training checkpoints, so
+  that no checkpoint is picked on a benchmark catalogue); never in a benchmark table. A 5 cm floor flange and a mount
+  tilted by 45 degrees; three actuators (40, 20 and 5 Nm); square bars of 0.20 m (twisted by +pi/2), 0.35 m and
+  0.50 m with a 5 cm offset; an offset and a right-angle bracket; a 0.20 m probe. Torque limits checked.
 
-`python bench/heldout_kits.py` rewrites both files; the same code always gives the same catalogues.
+`python bench/heldout_kits.py` rewrites the three files; the same code always gives the same catalogues.
 """
 from __future__ import annotations
 
@@ -33,14 +37,16 @@ def _actuator(name, mass, torque, limit, height, side):
                   f"{mass} kg, {torque} Nm, +-{limit} rad")
 
 
-def _link(name, length, twist, offset=0.08, radius=0.025, per_metre=0.9):
+def _link(name, length, twist, offset=0.08, radius=0.025, per_metre=0.9, square=False):
     mass = per_metre * length + 0.15
     rod = mass * length ** 2 / 12
     return Module(name, "link", (hebi.FLANGE,), hebi.LINK_END, Origin((length, 0, offset), (twist, 0, 0)), mass,
                   (length / 2, 0, offset / 2), (0, rod, rod, 0, 0, 0), None,
+                  (Shape("box", (length - 2 * radius, 2 * radius, 2 * radius), Origin((length / 2, 0, offset / 2))),)
+                  if square else
                   (Shape("cylinder", (radius, length - 2 * radius), Origin((length / 2, 0, offset / 2),
                                                                            (0, math.pi / 2, 0))),),
-                  f"round link {length} m, offset {offset} m, twist {twist:.3f}")
+                  f"{'square bar' if square else 'round link'} {length} m, offset {offset} m, twist {twist:.3f}")
 
 
 def handmade() -> ModuleSet:
@@ -61,6 +67,30 @@ def handmade() -> ModuleSet:
     ], description="hand-written kit unlike hebi-11 (bench/heldout_kits.py)", checks=("torque",))
 
 
+def _bracket(name, xyz, rpy, mass, description):
+    return Module(name, "bracket", (hebi.FLANGE,), hebi.LINK_END, Origin(xyz, rpy), mass,
+                  tuple(c / 2 for c in xyz), (1e-4,) * 3 + (0, 0, 0), None,
+                  (Shape("box", (0.05, 0.05, 0.05), Origin(tuple(c / 2 for c in xyz))),), description)
+
+
+def handmade_dev_b() -> ModuleSet:
+    flange = Module("floor-flange", "base", (), hebi.MOUNT, Origin((0, 0, 0.05)), description="5 cm floor flange")
+    tilted = Module("tilted-mount", "base", (), hebi.MOUNT, Origin((0, 0, 0.05), (0, math.pi / 4, 0)),
+                    description="mount tilted by 45 degrees about y")
+    return ModuleSet("handmade-dev-b", [
+        flange, tilted,
+        _actuator("drive-40", 1.1, 40.0, 3.1, 0.07, 0.09),
+        _actuator("drive-20", 0.7, 20.0, 2.5, 0.06, 0.08),
+        _actuator("drive-5", 0.3, 5.0, 1.8, 0.035, 0.05),
+        _link("bar-0.20-twisted", 0.20, math.pi / 2, 0.05, 0.02, 1.2, square=True),
+        _link("bar-0.35", 0.35, 0.0, 0.05, 0.02, 1.2, square=True),
+        _link("bar-0.50", 0.50, 0.0, 0.05, 0.02, 1.2, square=True),
+        _bracket("offset-bracket", (0.06, 0, 0.05), (0, 0, 0), 0.15, "6 cm sideways offset"),
+        _bracket("right-angle", (0, 0.05, 0.05), (-math.pi / 2, 0, 0), 0.2, "right-angle bracket"),
+        hebi.tool("probe", 0.15, 0.20, 0.015),
+    ], description="hand-written development kit, never benchmarked (bench/heldout_kits.py)", checks=("torque",))
+
+
 def heldout_kit() -> ModuleSet:
     kit = random_kit(np.random.default_rng(HELDOUT_SEED), f"kit-heldout-{HELDOUT_SEED}")
     return kit
@@ -68,6 +98,6 @@ def heldout_kit() -> ModuleSet:
 
 if __name__ == "__main__":
     FOLDER.mkdir(exist_ok=True)
-    for ms in (heldout_kit(), handmade()):
+    for ms in (heldout_kit(), handmade(), handmade_dev_b()):
         ms.save(FOLDER / f"{ms.name}.json")
         print(FOLDER / f"{ms.name}.json", len(ms), "modules:", ", ".join(ms.names), "checks:", ms.checks)
