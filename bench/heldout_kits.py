@@ -6,8 +6,8 @@
   (1.4 kg, 60 Nm, +-2.8 rad, 8 cm tall) and a light wrist actuator (0.45 kg, 9 Nm, +-2.0 rad); round links of 0.30,
   0.45 and 0.60 m with an 8 cm offset, one of them turned by -pi/2; a 90 degree elbow; a 0.35 kg gripper 0.12 m long.
   Torque limits checked.
-- `handmade-dev-b.json`: a second hand-written kit, for development only (choosing among training checkpoints, so
-  that no checkpoint is picked on a benchmark catalogue); never in a benchmark table. A 5 cm floor flange and a mount
+- `../dev_catalogues/handmade-dev-b.json`: a second hand-written kit, for development only (choosing among training
+  checkpoints, so that no checkpoint is picked on a benchmark catalogue); never in a benchmark table. A 5 cm floor flange and a mount
   tilted by 45 degrees; three actuators (40, 20 and 5 Nm); square bars of 0.20 m (twisted by +pi/2), 0.35 m and
   0.50 m with a 5 cm offset; an offset and a right-angle bracket; a 0.20 m probe. Torque limits checked.
 
@@ -26,6 +26,7 @@ from modsyn.moduleset import ModuleSet
 from modsyn.synthetic import random_kit
 
 FOLDER = Path(__file__).parent / "catalogues"
+DEV_FOLDER = Path(__file__).parent / "dev_catalogues"
 HELDOUT_SEED = 9001
 
 
@@ -97,7 +98,7 @@ def heldout_kit() -> ModuleSet:
 
 
 if __name__ == "__main__":
-    FOLDER.mkdir(exist_ok=True)
-    for ms in (heldout_kit(), handmade(), handmade_dev_b()):
-        ms.save(FOLDER / f"{ms.name}.json")
-        print(FOLDER / f"{ms.name}.json", len(ms), "modules:", ", ".join(ms.names), "checks:", ms.checks)
+    for folder, ms in ((FOLDER, heldout_kit()), (FOLDER, handmade()), (DEV_FOLDER, handmade_dev_b())):
+        folder.mkdir(exist_ok=True)
+        ms.save(folder / f"{ms.name}.json")
+        print(folder / f"{ms.name}.json", len(ms), "modules:", ", ".join(ms.names), "checks:", ms.checks)
