@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import hebi
-from .module import Joint, Module, Origin, Shape
+from .module import Joint, Module, Origin, Shape, matrix_rpy
 from .moduleset import N_MAX, ModuleSet
 
 FIXED = 3 + len(hebi.ACTUATORS) + len(hebi.BRACKETS) + 1
@@ -126,14 +126,15 @@ def _generic_bracket(rng, name: str) -> Module:
 
 
 def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, torque_share: float = TORQUE_SHARE,
-               pedestals: float = 0.0) -> ModuleSet:
+               pedestals: float = 0.0, broad: float = 0.0) -> ModuleSet:
     """A random catalogue: 1-3 mounts, 1-4 actuator types, 1-10 links, 0-4 brackets, 1-2 tools (`KIT_RANGES`), each
     part HEBI's own or made up (half the kits are all-HEBI; the other half mix both styles part by part).
     `torque_share` of the kits (a third) declare torque checks; the others have their actuators' torques but do not
     ask for the check. `pedestals`: the share of made-up mounts that stand on a pedestal (`pedestal_height`), so
-    the first joint sits above the world origin. With the defaults a seed draws the same kits as before either
-    option existed."""
-    for what, share in (("torque_share", torque_share), ("pedestals", pedestals)):
+    the first joint sits above the world origin. `broad`: the share of made-up mounts and brackets drawn from a wider
+    family (`_broad_mount`, `_broad_bracket`: any tilt; straight spacers, sideways offsets and brackets turned about
+    any axis, not only elbows). With the defaults a seed draws the same kits as before any option existed."""
+    for what, share in (("torque_share", torque_share), ("pedestals", pedestals), ("broad", broad)):
         if not 0.0 <= share <= 1.0:
             raise ValueError(f"random_kit: {what} must be within [0, 1], got {share}")
     all_hebi = rng.random() < 0.5
@@ -146,7 +147,10 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, 
         rpy = MOUNTS[str(mount)]
         height = 0.0
         if not hebi_style():  # a mount, possibly tilted, possibly on a pedestal
-            rpy = tuple(float(a) for a in np.asarray(rpy) + rng.normal(0, 0.2, 3))
+            if broad and rng.random() < broad:
+                rpy = _broad_mount(rng)
+            else:
+                rpy = tuple(float(a) for a in np.asarray(rpy) + rng.normal(0, 0.2, 3))
             if pedestals and rng.random() < pedestals:
                 height = round(_uniform(rng, "pedestal_height"), 3)
         if height:
@@ -172,6 +176,8 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, 
     for k in range(_count(rng, "brackets")):
         if hebi_style():
             modules.append(hebi.bracket(f"bracket-{k}", str(rng.choice(list(hebi.BRACKETS)))))
+        elif broad and rng.random() < broad:
+            modules.append(_broad_bracket(rng, f"bracket-{k}"))
         else:
             modules.append(_generic_bracket(rng, f"bracket-{k}"))
     for k in range(_count(rng, "tools")):
@@ -181,6 +187,48 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, 
     torque = rng.random() < torque_share
     description = "random kit (modsyn.synthetic.random_kit)" + ("; torque limits checked" if torque else "")
     return ModuleSet(name, [modules[i] for i in order], n_max, description, checks=("torque",) if torque else ())
+
+
+def _rotation(axis, angle: float) -> np.ndarray:
+    """Rodrigues: the rotation by `angle` about the unit vector `axis`."""
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def _random_rotation(rng, angle: float) -> np.ndarray:
+    """A rotation by `angle` about an axis drawn uniformly on the sphere."""
+    axis = rng.normal(size=3)
+    return _rotation(axis / np.linalg.norm(axis), angle)
+
+
+def _broad_mount(rng) -> tuple[float, float, float]:
+    """A mount tilted by up to 180 degrees about a random axis (wall, angled and ceiling mounts alike)."""
+    return matrix_rpy(_random_rotation(rng, float(rng.uniform(0.0, math.pi))))
+
+
+BROAD_TURNS = ("none", "quarter", "any")  # a broad bracket's rotation: a spacer, a right angle, any angle
+
+
+def _broad_bracket(rng, name: str) -> Module:
+    """A bracket from an actuator's flange to the next actuator: any offset (up to 8 cm sideways, 2-12 cm along the
+    axis), turned not at all (a spacer), by a right angle about a random horizontal axis, or by any angle about any
+    axis. The training kits' elbows (`_generic_bracket`) always turn by a right angle about x, so a network trained on
+    them alone reads every bracket as an elbow."""
+    xyz = (float(rng.uniform(-0.08, 0.08)), float(rng.uniform(-0.08, 0.08)), float(rng.uniform(0.02, 0.12)))
+    turn = BROAD_TURNS[int(rng.integers(len(BROAD_TURNS)))]
+    if turn == "none":
+        rpy = (0.0, 0.0, 0.0)
+    elif turn == "quarter":
+        heading = float(rng.uniform(-math.pi, math.pi))
+        rpy = matrix_rpy(_rotation((math.cos(heading), math.sin(heading), 0.0), math.pi / 2))
+    else:
+        rpy = matrix_rpy(_random_rotation(rng, float(rng.uniform(0.0, math.pi))))
+    mass = float(rng.uniform(0.05, 0.4))
+    centre = tuple(c / 2 for c in xyz)
+    body = Shape("box", (max(abs(xyz[0]), 0.03), max(abs(xyz[1]), 0.03), xyz[2]), Origin(centre))
+    i = 0.4 * mass * 0.06 ** 2
+    return Module(name, "bracket", (hebi.FLANGE,), hebi.LINK_END, Origin(xyz, rpy), mass, centre,
+                  (i, i, i, 0, 0, 0), None, (body,), f"broad bracket ({turn} turn)")
 
 
 if __name__ == "__main__":
