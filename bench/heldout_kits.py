@@ -7,9 +7,10 @@
   0.45 and 0.60 m with an 8 cm offset, one of them turned by -pi/2; a 90 degree elbow; a 0.35 kg gripper 0.12 m long.
   Torque limits checked.
 - `../dev_catalogues/handmade-dev-b.json`: a second hand-written kit, for development only (choosing among training
-  checkpoints, so that no checkpoint is picked on a benchmark catalogue); never in a benchmark table. A 5 cm floor flange and a mount
-  tilted by 45 degrees; three actuators (40, 20 and 5 Nm); square bars of 0.20 m (twisted by +pi/2), 0.35 m and
-  0.50 m with a 5 cm offset; an offset and a right-angle bracket; a 0.20 m probe. Torque limits checked.
+  checkpoints, so that no checkpoint is picked on a benchmark catalogue); never in a benchmark table. A 5 cm floor
+  flange and a mount tilted by 45 degrees; three actuators (40, 20 and 5 Nm); square bars of 0.20 m (twisted by
+  +pi/2), 0.35 m and 0.50 m with a 5 cm offset; a straight spacer (6 cm sideways, no turn) and a right-angle bracket;
+  a 0.20 m probe. Torque limits checked.
 
 `python bench/heldout_kits.py` rewrites the three files; the same code always gives the same catalogues.
 """

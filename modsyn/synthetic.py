@@ -18,6 +18,7 @@ import numpy as np
 from . import hebi
 from .module import Joint, Module, Origin, Shape, matrix_rpy
 from .moduleset import N_MAX, ModuleSet
+from .rotations import quaternion_matrix
 
 FIXED = 3 + len(hebi.ACTUATORS) + len(hebi.BRACKETS) + 1
 SHORTEST, LONGEST = 0.10, 0.50
@@ -190,9 +191,8 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, 
 
 
 def _rotation(axis, angle: float) -> np.ndarray:
-    """Rodrigues: the rotation by `angle` about the unit vector `axis`."""
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+    """The rotation by `angle` about the unit vector `axis`."""
+    return quaternion_matrix([math.cos(angle / 2), *(math.sin(angle / 2) * np.asarray(axis, dtype=float))])
 
 
 def _random_rotation(rng, angle: float) -> np.ndarray:
