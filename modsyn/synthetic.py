@@ -202,7 +202,7 @@ def _random_rotation(rng, angle: float) -> np.ndarray:
 
 
 def _broad_mount(rng) -> tuple[float, float, float]:
-    """A mount tilted by up to 180 degrees about a random axis (wall, angled and ceiling mounts alike)."""
+    """A mount turned by up to 180 degrees about a random axis (upright, angled, wall and ceiling mounts alike)."""
     return matrix_rpy(_random_rotation(rng, float(rng.uniform(0.0, math.pi))))
 
 

@@ -448,24 +448,32 @@ def test_random_kit_options_keep_the_default_stream_and_do_what_they_say():
 
 def test_broad_kits_have_spacers_and_brackets_turned_about_any_axis_and_mounts_of_any_tilt():
     """broad=1: every made-up bracket is a spacer (no turn), a right angle about a horizontal axis, or any turn;
-    made-up mounts tilt their first axis anywhere from up to down. Measured on the modules' own transforms."""
+    made-up mounts tilt their first axis between the default's near-upright, side and down ones, which broad=0
+    never does. Measured on the modules' own transforms."""
     from modsyn.module import rpy_matrix
-    from modsyn.synthetic import random_kit
-    turns, tilts = set(), []
+    from modsyn.synthetic import MOUNTS, random_kit
+
+    def off_axis_share(broad):  # of made-up mounts whose first joint axis is 30-60 or 120-150 degrees from +z
+        tilts = [np.degrees(np.arccos(np.clip(rpy_matrix(m.transform.rpy)[2, 2], -1, 1)))
+                 for s in range(60) for m in random_kit(np.random.default_rng(s), "k", broad=broad).modules
+                 if m.kind == "base" and m.transform.rpy not in MOUNTS.values()]
+        tilts = np.array(tilts)
+        return np.mean(((tilts > 30) & (tilts < 60)) | ((tilts > 120) & (tilts < 150)))
+
+    turns = set()
     for s in range(60):
         for m in random_kit(np.random.default_rng(s), "k", broad=1.0).modules:
+            if m.kind != "bracket" or not m.description.startswith("broad"):
+                continue
             R = rpy_matrix(m.transform.rpy)
             angle = np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))  # how far the frame turns
-            if m.kind == "bracket" and m.description.startswith("broad"):
-                turn = m.description.split("(")[1].split()[0]
-                turns.add(turn)
-                if turn == "none":
-                    assert angle < 1e-6
-                elif turn == "quarter":
-                    assert abs(angle - 90) < 1e-6 and abs(np.linalg.norm(R[:, 2] - [0, 0, 1]) - np.sqrt(2)) < 1e-6
-            elif m.kind == "base" and m.description == "random mount" and angle > 1e-9:
-                tilts.append(np.degrees(np.arccos(np.clip(R[2, 2], -1, 1))))  # the first joint axis from +z
+            turn = m.description.split("(")[1].split()[0]
+            turns.add(turn)
+            if turn == "none":
+                assert angle < 1e-6
+            elif turn == "quarter":
+                assert abs(angle - 90) < 1e-6 and abs(np.linalg.norm(R[:, 2] - [0, 0, 1]) - np.sqrt(2)) < 1e-6
     assert turns == {"none", "quarter", "any"}
-    assert min(tilts) < 30 and max(tilts) > 120  # not only the default's near-upright, side and down mounts
+    assert off_axis_share(1.0) > 0.15 and off_axis_share(0.0) == 0.0
     with pytest.raises(ValueError, match="broad must be within"):
         random_kit(np.random.default_rng(0), "k", broad=-0.1)
