@@ -810,6 +810,33 @@ def test_validation_compares_checkpoints_under_the_search_it_names(hebi11, tmp_p
         assert found == len(firsts) and evaluations == (np.mean(firsts) if firsts else math.inf)
 
 
+def test_a_run_can_be_judged_on_a_named_catalogue_and_keep_every_judged_checkpoint(tmp_path, hebi11):
+    """`validation_module_set` (a catalogue file here) puts every validation task on that catalogue instead of the
+    random validation kits, and `keep_validated` keeps the checkpoint behind each validation: each kept file,
+    searched again on that catalogue's validation tasks, scores what the run recorded for it."""
+    kit = tmp_path / "judge.json"
+    kit.write_text(json.dumps({**hebi11.to_dict(), "name": "judge-kit"}))
+    out = tmp_path / "run"
+    summary = dqn_train.train(None, out, episodes=64, progress=False, episodes_per_batch=32, kits_per_batch=2,
+                              batch_size=32, validate_every=32, validation_count=2, validation_evaluations=3, validation_seconds=600.0,
+                              validation_module_set=str(kit), keep_validated=True)
+    validations = summary["validations"]
+    assert [v["episodes"] for v in validations] == [0, 32, 64, 64]  # the start, every 32, the end
+    assert sorted(int(p.stem) for p in (out / "validated").glob("*.pt")) == [0, 32, 64]
+    cfg = summary["config"]
+    tasks = dqn_train.validation_set(cfg["validation_seed"], 2, cfg["validation_targets"], cfg["max_obstacles"])
+    reg = registry()
+    judge = reg.module_set(str(kit))
+    for v in validations[:3]:
+        h = DQNHeuristic(weights=str(out / "validated" / f"{v['episodes']}.pt"))
+        found, evaluations, _ = dqn_train.validate(h, [(judge, t) for t in tasks],
+                                                   lambda ms: dqn_train.evaluator_stack(reg, 0, False), 3, None)
+        assert (v["of"], v["found"]) == (2, found)
+        assert v["evaluations_to_first"] == (evaluations if found else None)
+    with pytest.raises(ValueError, match="validation_module_set: unknown module set .no-such-kit."):
+        dqn_train.train(None, tmp_path / "other", episodes=32, progress=False, validation_module_set="no-such-kit")
+
+
 def test_cost_share_adds_back_the_least_cost_the_finished_robot_can_have():
     """`final_cost` is the cheapest complete robot through a node (brute force over a small catalogue's complete
     arrangements); cost_share=c adds (1 - c) N times it to each child's score and nothing else."""

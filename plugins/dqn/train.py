@@ -95,6 +95,9 @@ class Config:
     validation_seconds: float = 10.0  # ... and time (a poor network may expand many nodes between evaluations)
     validation_workcells: int = 0     # workcell validation sets per family, beside the protocol's
     validation_dives: bool = False    # validate with dives (the universal network's search) instead of Algorithm 1
+    validation_module_set: str | None = None  # validate on this catalogue (a name or a file; default: the trained
+                                      # catalogue, or random kits): a kit of the kind the network must be good on
+    keep_validated: bool = False      # keep every validated checkpoint (validated/EPISODES.pt), to judge them later
     combine: str = "sum"              # how validation's search combines the targets' Q-values (heuristic option
                                       # `combine`); the network's file keeps it as its search default
     validate_every: int = 10_000      # episodes
@@ -288,11 +291,20 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
     if validation_pairs is None:
         tasks = validation_set(cfg.validation_seed, cfg.validation_count, cfg.validation_targets, cfg.max_obstacles)
-        kits = [fixed] * len(tasks) if fixed is not None else validation_kits(cfg.validation_seed, len(tasks))
+        judge = fixed
+        if cfg.validation_module_set:
+            try:
+                judge = reg.module_set(cfg.validation_module_set)
+            except (LookupError, ValueError, OSError) as e:
+                raise ValueError(f"training option validation_module_set: {e}") from None
+        if judge is not None and judge.n_max > cfg.n_max:
+            raise ValueError(f"training option validation_module_set: {judge.name}'s n_max {judge.n_max} exceeds "
+                             f"the network's {cfg.n_max}")
+        kits = [judge] * len(tasks) if judge is not None else validation_kits(cfg.validation_seed, len(tasks))
         validation_pairs = list(zip(kits, tasks))
         if cfg.validation_workcells:
             validation_pairs += validation_workcells(cfg.validation_seed, cfg.validation_workcells,
-                                                     cfg.validation_targets, [fixed] if fixed else kits)
+                                                     cfg.validation_targets, [judge] if judge else kits)
     heuristic = DQNHeuristic.with_network(net, config_blob)
 
     if cfg.ray:
@@ -329,6 +341,9 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         if best is None or score(record) > score(best):
             stats["best_validation"] = record
             checkpoint(out / "best.pt")
+        if cfg.keep_validated:
+            (out / "validated").mkdir(exist_ok=True)
+            checkpoint(out / "validated" / f"{stats['episodes']}.pt")
         return record
 
     log_path = out / "log.csv"
