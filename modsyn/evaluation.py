@@ -13,6 +13,11 @@ Verdicts: an evaluator whose `evaluate` accepts a `fail_fast` keyword (target in
 may stop at the first target it cannot reach and mark the targets it did not attempt not reached, failure "skipped";
 its verdict (feasible or not) must be the one a full evaluation gives. Searchers that use only the verdict ask for it
 (`SearchContext.evaluate(..., verdict=True)`); an evaluator without the keyword evaluates every target.
+
+Pose checks: the evaluators after the first that test a reached target's pose alone (`PoseCheck`, e.g. `torque`) are
+handed to the first as one `refusal` keyword where its `evaluate` (and `evaluate_many`) accepts it, so that an IK
+picks, of its solutions, one they accept: a robot within torque limits at another solution of a target is not
+failed because the IK's first collision-free solution was overloaded. They still run in their place.
 """
 from __future__ import annotations
 
@@ -24,7 +29,7 @@ from typing import Sequence
 import numpy as np
 
 from .arrangement import Arrangement
-from .interfaces import BatchEvaluator, TorqueLimited
+from .interfaces import BatchEvaluator, PoseCheck, TorqueLimited
 from .robot import Robot
 from .task import Task
 
@@ -104,6 +109,17 @@ class EvaluatorStack:
         """The evaluator of that name in the stack, or None."""
         return next((e for e in self.evaluators if e.name == name), None)
 
+    def _refusal_kw(self, method) -> dict:
+        """{"refusal": f} for the first evaluator's `method` where it takes it and later evaluators check poses:
+        f(robot, task, q) is the name of the first pose check refusing q, "" when all accept it."""
+        checks = [ev for ev in self.evaluators[1:] if isinstance(ev, PoseCheck)]
+        if not checks or not _takes(method, "refusal"):
+            return {}
+
+        def refusal(robot, task, q) -> str:
+            return next((c.name for c in checks if not c.accepts(robot, task, q)), "")
+        return {"refusal": refusal}
+
     @property
     def torque_margin(self) -> float:
         """The share of each actuator's peak torque that the stack's `torque` evaluator allows, 1 where it has none:
@@ -129,6 +145,8 @@ class EvaluatorStack:
             kw = {"deadline": deadline} if deadline is not None and _takes(ev.evaluate, "deadline") else {}
             if fail_fast is not None and _takes(ev.evaluate, "fail_fast"):
                 kw["fail_fast"] = fail_fast
+            if result is None:
+                kw.update(self._refusal_kw(ev.evaluate))
             result = _after(ev.evaluate(robot, task, result, **kw), result)
         self.evaluations += 1
         dt = time.perf_counter() - t0
@@ -142,9 +160,10 @@ class EvaluatorStack:
         first, rest = self.evaluators[0], self.evaluators[1:]
         if isinstance(first, BatchEvaluator):
             kw = {"deadline": deadline} if deadline is not None and _takes(first.evaluate_many, "deadline") else {}
-            results = first.evaluate_many(pairs, **kw)
+            results = first.evaluate_many(pairs, **kw, **self._refusal_kw(first.evaluate_many))
         else:
             kw = {"deadline": deadline} if deadline is not None and _takes(first.evaluate, "deadline") else {}
+            kw.update(self._refusal_kw(first.evaluate))
             results = [first.evaluate(r, t, None, **kw) for r, t in pairs]
         for ev in rest:
             if _past(deadline):

@@ -288,6 +288,19 @@ class TorqueLimited(Protocol):
 
 
 @runtime_checkable
+class PoseCheck(Protocol):
+    """An evaluator whose test of a reached target is a test of the pose alone (the `torque` evaluator: static
+    torques at the joint angles). The stack hands the IK evaluator the later pose checks as one `refusal(robot, task,
+    q) -> str` (the name of the first check refusing q, "" when all pass), so the IK keeps looking until a solution
+    passes them instead of stopping at the first collision-free one; an IK evaluator takes it as a keyword of
+    `evaluate`/`evaluate_many`. The check still runs in its place in the stack."""
+
+    name: str
+
+    def accepts(self, robot: "Robot", task: "Task", q: "np.ndarray") -> bool: ...
+
+
+@runtime_checkable
 class Trainable(Protocol):
     """A heuristic (class) that trains itself: `train(module_set=NAME_OR_PATH, out=DIR, episodes=, minutes=,
     resume=, seed=, **options) -> summary` with `summary["best_validation"]`, `["episodes"]`, `["wall_seconds"]`."""

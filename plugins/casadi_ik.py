@@ -5,7 +5,8 @@ clock checked between them when a deadline is given):
 1. Levenberg-Marquardt on the pose residual [p_EE - p; w_n (n_EE - n)] (for a full-pose target, [p_EE - p;
    w_r (n_EE - n); w_r (x_EE - x)]: `modsyn.casadi_chain`) from random joint angles, joint limits as
    bounds (projected steps); every few iterations, per target, the pose-reached restarts are checked exactly
-   (pinocchio FK + coal) in order of error and the first one free of collision wins; solved targets stop iterating;
+   (pinocchio FK + coal) in order of error and the first one free of collision that the stack's later pose checks
+   accept (`refusal`, e.g. torque limits) wins; solved targets stop iterating;
 2. targets whose pose solutions all collide get a second batched LM whose residual adds interpenetration depths of
    points along the bodies against the obstacle boxes and against each other (the IK-time approximation of the
    collision constraint), restarted from their pose solutions; coal again has the last word.
@@ -68,10 +69,10 @@ class CasadiIK(Configurable):
             if nb >= n_boxes:
                 break
 
-    def evaluate(self, robot, task, previous=None, deadline=None, fail_fast=None) -> Evaluation:
-        return self.evaluate_many([(robot, task)], deadline, fail_fast)[0]
+    def evaluate(self, robot, task, previous=None, deadline=None, fail_fast=None, refusal=None) -> Evaluation:
+        return self.evaluate_many([(robot, task)], deadline, fail_fast, refusal)[0]
 
-    def evaluate_many(self, pairs, deadline=None, fail_fast=None) -> list[Evaluation]:
+    def evaluate_many(self, pairs, deadline=None, fail_fast=None, refusal=None) -> list[Evaluation]:
         """Evaluate several (robot, task) pairs in the same batched calls (the DQN's training episodes).
 
         The targets are solved in chunks of at most CHUNK_COLUMNS restarts, so that memory and the time between two
@@ -82,7 +83,10 @@ class CasadiIK(Configurable):
         order in groups of 1, 2, 4, ... and the evaluation stops after the first group with a target not reached;
         the targets after it are not attempted (failure "skipped"). A target's restarts and iterations do not depend
         on which others share its batch, so the verdict (feasible or not) is the full evaluation's, at a fraction of
-        its cost when the first target tried fails."""
+        its cost when the first target tried fails.
+
+        `refusal(robot, task, q) -> str` (the stack's later pose checks, `modsyn.interfaces.PoseCheck`): a solution
+        it refuses does not win; a target whose collision-free solutions it all refuses fails by its answer."""
         if fail_fast is not None and len(pairs) != 1:
             raise ValueError("casadi-ik: fail_fast evaluates one robot")
         pairs = [(robot.for_task(task), task) for robot, task in pairs]  # at the task's base pose
@@ -113,7 +117,7 @@ class CasadiIK(Configurable):
             if _past(deadline):
                 complete = False
                 break
-            complete = self._solve(chunk, pairs, checkers, Qs, Ps, jm, results, deadline) and complete
+            complete = self._solve(chunk, pairs, checkers, Qs, Ps, jm, results, deadline, refusal) and complete
             if fail_fast is not None and not all(results[(k, i)].reached for k, i, _ in chunk):
                 skipped = True
                 break
@@ -144,7 +148,7 @@ class CasadiIK(Configurable):
                            task.cost(robot.arrangement), (self.name,), complete=complete)
                 for k, (robot, task) in enumerate(pairs)]
 
-    def _solve(self, batch, pairs, checkers, Qs, Ps, jm, results, deadline) -> bool:
+    def _solve(self, batch, pairs, checkers, Qs, Ps, jm, results, deadline, refusal=None) -> bool:
         """Both stages for one chunk of items; False when the deadline cut them short."""
         Xq, Xp, items, width = [], [], [], 0
         for k, i, R in batch:
@@ -157,7 +161,7 @@ class CasadiIK(Configurable):
         def pick(item, Xs):
             k, i, _ = item
             robot, task = pairs[k]
-            return self._pick(robot, checkers[k], task, task.targets[i], Xs[:robot.n_joints].T)
+            return self._pick(robot, checkers[k], task, task.targets[i], Xs[:robot.n_joints].T, refusal)
 
         # stage 1: pose only; items drop out once a restart reaches their target without collision
         open_items, done = list(items), 0
@@ -248,18 +252,25 @@ class CasadiIK(Configurable):
         return [obstacles[k] for k in order if nearest[k] < margin][:limit]
 
     @staticmethod
-    def _pick(robot, checker, task, target, Qi) -> TargetResult:
+    def _pick(robot, checker, task, target, Qi, refusal=None) -> TargetResult:
         """Exact check of one target's restarts, best pose error first (the errors and the reach rule are the
-        task's: `Target.errors`, `Task.within`)."""
+        task's: `Target.errors`, `Task.within`). The pose checks (`refusal`) come before the collision check: they
+        cost a fraction of it. A target fails by collision where a solution they accept collides, else by the
+        refusing check's name where they refused one, else as unreachable."""
         data = robot.model.createData()
         scored = [(target.errors(robot.fk(q, data)), q) for q in Qi]
         scored.sort(key=lambda s: task.error_score(s[0]))
-        winner, alternatives, best_colliding = None, [], None
+        winner, alternatives, best_colliding, refused = None, [], None, None
         for err, q in scored:
             if not task.within(err):
                 break
             if winner is not None:
                 alternatives.append(q)  # checked only if a later evaluator rejects the winner
+                continue
+            why = refusal(robot, task, q) if refusal is not None else ""
+            if why:
+                if refused is None:
+                    refused = (err, q, why)
             elif checker.collides(q):
                 if best_colliding is None:
                     best_colliding = (err, q)
@@ -268,11 +279,16 @@ class CasadiIK(Configurable):
         if winner is not None:
             (ep, ea, er), q = winner
             return TargetResult(True, q, ep, ea, 0.0, alternatives=alternatives, orientation_error=er)
-        (ep, ea, er), q = best_colliding if best_colliding is not None else scored[0]
+        if best_colliding is not None:
+            (ep, ea, er), q = best_colliding
+            failure = "collision"
+        elif refused is not None:
+            (ep, ea, er), q, failure = refused
+        else:
+            (ep, ea, er), q = scored[0]
+            failure = "unreachable"
         # penetration None: measured only if this stays the answer (evaluate_many), not at every check
-        return TargetResult(False, q, ep, ea, None,
-                            failure="collision" if best_colliding is not None else "unreachable",
-                            orientation_error=er)
+        return TargetResult(False, q, ep, ea, None, failure=failure, orientation_error=er)
 
 
 class _LazyChecker:

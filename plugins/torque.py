@@ -1,6 +1,8 @@
 """`torque`: static gravity torques at each IK solution (pinocchio RNEA at zero velocity, task payload at the tip)
-against each actuator's peak torque. Where the IK winner is overloaded, the other pose solutions of that target are
-tried (collision-checked first); a target with none within limits is not reached."""
+against each actuator's peak torque. It is a pose check (`modsyn.interfaces.PoseCheck`): an IK evaluator that takes
+the stack's `refusal` picks only solutions within limits, so here it only verifies. After an IK evaluator that does
+not, where the IK winner is overloaded, the other pose solutions of that target are tried (collision-checked first);
+a target with none within limits is not reached."""
 from __future__ import annotations
 
 from modsyn.chain import within_torque_limits
@@ -17,6 +19,10 @@ class Torque(Configurable):
 
     def __init__(self, registry=None, *, margin):
         self.margin = float(margin)
+
+    def accepts(self, robot, task, q) -> bool:
+        """The test of one pose (`robot` at the task's base pose)."""
+        return within_torque_limits(robot.gravity_torques(q, task.payload), robot.chain.peak_torque, self.margin)
 
     def evaluate(self, robot, task, previous=None) -> Evaluation:
         if previous is None:

@@ -174,3 +174,35 @@ def test_torque_needs_an_ik_evaluator_before_it(hebi16, reg):
     robot = Robot(Arrangement.parse(hebi16, arm("X8-16")))
     with pytest.raises(ValueError, match="casadi-ik"):
         EvaluatorStack([reg.evaluator("torque")]).evaluate(robot, stretched_task("X8-16"))
+
+
+def test_the_ik_keeps_looking_for_a_solution_within_torque_limits(hebi16, reg, torque_stack, urdf_check):
+    """The torque check is a pose check: the stack hands it to the IK, which picks, of a target's solutions, one
+    within torque limits. On this robot the IK's first collision-free solution of target 1 overloads an actuator and
+    none of the solutions found with it is within limits, so the IK's answer checked afterwards (the torque evaluator
+    alone, walking those alternatives) fails the target by torque; with the check inside, the IK keeps iterating and
+    reaches it at a real pose solution within the reference's peak torques (the exported URDF's model)."""
+    a = Arrangement.parse(hebi16, "base-down > X5-9 > link-0.50-twist > X5-9 > link-0.25-twist > X5-9 > link-0.375 > "
+                                  "X5-9 > link-0.375-twist > X5-9 > link-0.50 > X8-16 > tool")
+    task = Task((Target([0.0238, 0.5431, 0.7845], [-0.3534, 0.1, 0.9301]),
+                 Target([-0.7231, 0.6604, 0.4655], [0.9951, -0.0245, -0.0955]),
+                 Target([0.0907, -0.2776, -0.8834], [0.5282, -0.8481, 0.041])))
+    robot = Robot(a)
+    ik, torque = reg.evaluator("casadi-ik"), reg.evaluator("torque")
+    after = torque.evaluate(robot, task, ik.evaluate(robot, task))
+    assert after.targets[1].failure == "torque"
+    ev = torque_stack.evaluate(robot, task)
+    check = urdf_check(robot)
+    verify(check, task, ev, ("torque",))
+    limit = np.array([PEAK[n] for n in a.names if n in PEAK])
+    r = ev.targets[1]
+    assert r.reached
+    assert np.all(np.abs(check.gravity(r.joint_angles)) <= limit)
+    # training's batched evaluations and a verdict-only evaluation agree
+    assert torque_stack.evaluate_many([(robot, task)])[0].targets[1].reached
+    assert torque_stack.evaluate(robot, task, fail_fast=[1, 0, 2]).feasible == ev.feasible
+    # no target reached before is lost: the IK's first answers are among those it now tests
+    assert all(n.reached for o, n in zip(after.targets, ev.targets) if o.reached)
+    # a target whose every solution is overloaded fails by torque, as before
+    stretched = torque_stack.evaluate(Robot(Arrangement.parse(hebi16, arm("X5-9"))), stretched_task("X5-9"))
+    assert stretched.targets[0].failure == "torque"
