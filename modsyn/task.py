@@ -453,13 +453,19 @@ class Task:
         save_data_file(self.to_dict(), Path(path))
 
 
+def random_axis(rng: np.random.Generator) -> np.ndarray:
+    """A target's tool axis as the protocol draws it: each element uniform in [-1, 1] (normalised by `Target`)."""
+    while True:
+        n = rng.uniform(-1.0, 1.0, 3)
+        if np.linalg.norm(n) >= 1e-3:
+            return n
+
+
 def random_target(rng: np.random.Generator, grid: Grid | None = None, occupied=()) -> Target:
     """A training / benchmark target: each element of p and n uniform in [-1, 1], n normalised (section 3.2)."""
     while True:
         p = rng.uniform(-1.0, 1.0, 3)
-        n = rng.uniform(-1.0, 1.0, 3)
-        if np.linalg.norm(n) < 1e-3:
-            continue
+        n = random_axis(rng)
         if grid is not None and grid.voxel_of(p) in set(occupied):
             continue
         return Target(p, n)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from modsyn.occupancy import CLEARANCE_DIRECTIONS, clearance, encoding_of, share_encodings
-from modsyn.task import Box, Grid, Target, Task, random_target, random_task
+from modsyn.task import Box, Grid, Target, Task, random_axis, random_task
 from modsyn.workcell import FAMILIES, generate_workcell
 
 from .features import FEATURES, KitArrays, masks
@@ -85,7 +85,7 @@ NEAR_SURFACE = (0.005, 0.06)  # m: how far outside an obstacle's face a near-sur
 
 def near_surface_target(rng, task: Task, tries: int = 20) -> Target | None:
     """A target just outside a face of one of the task's boxes (its voxels included): faces drawn by area, the point
-    uniform on the face and `NEAR_SURFACE` outside it, the axis as `random_target`'s. In the workspace targets are
+    uniform on the face and `NEAR_SURFACE` outside it, the axis as the protocol's (`random_axis`). In the workspace targets are
     drawn from, clear of the base, inside no obstacle; None where the scene has no box or `tries` draws all fail.
     Uniform targets rarely fall there (one of a hundred training episodes within 6 cm of an obstacle), yet the
     benchmark's sets that every method misses have such a target (docs/any-kit.md, "Clearance")."""
@@ -100,7 +100,7 @@ def near_surface_target(rng, task: Task, tries: int = 20) -> Target | None:
         p = np.asarray(box.center) + np.asarray(box.rotation) @ local
         if np.any(np.abs(p) > 1.0) or np.linalg.norm(p) < BASE_CLEARANCE or inside_obstacle(task, p):
             continue
-        return Target(p, random_target(rng).axis)
+        return Target(p, random_axis(rng))
     return None
 
 
