@@ -50,14 +50,16 @@ class CasadiIK(Configurable):
                                              "ones)", between(1, 1024)),
         "body_radius": Option(0.04, float, "radius of the IK-time collision points along each body (m)",
                               between(0.0, 0.5)),
+        "pose_checks": Option(True, bool, "pick only solutions the stack's later pose checks accept (torque limits); "
+                                          "false: the first collision-free one, as before session 14"),
     }
 
     def __init__(self, registry=None, *, iterations, check_every, collision_iterations, collision_restarts, restarts,
-                 seed, body_radius):
+                 seed, body_radius, pose_checks):
         # typed, checked and defaulted by the option table (Configurable)
         self.iterations, self.check_every, self.collision_iterations = iterations, check_every, collision_iterations
         self.collision_restarts, self.restarts, self.seed = collision_restarts, restarts, seed
-        self.body_radius = body_radius
+        self.body_radius, self.pose_checks = body_radius, pose_checks
 
     def prepare(self, module_set, task) -> None:
         """Build (and on a new machine compile) the CasADi steps this task can need, before any clock starts."""
@@ -89,6 +91,8 @@ class CasadiIK(Configurable):
         it refuses does not win; a target whose collision-free solutions it all refuses fails by its answer."""
         if fail_fast is not None and len(pairs) != 1:
             raise ValueError("casadi-ik: fail_fast evaluates one robot")
+        if not self.pose_checks:
+            refusal = None
         pairs = [(robot.for_task(task), task) for robot, task in pairs]  # at the task's base pose
         jm = _j_max(max(robot.n_joints for robot, _ in pairs))
         items, Qs, Ps = [], [], []  # an item is one (pair k, target i, restarts R): columns i*R..(i+1)*R of Qs[k]

@@ -626,9 +626,11 @@ def test_shipped_network_repeats_its_recorded_validation(set_name):
         return
     ms = reg.module_set(set_name)
     assert cfg["modules"] == list(ms.names) and cfg["n_max"] == ms.n_max
-    # an evaluation budget only: what is found must not depend on this machine's speed
+    # an evaluation budget only: what is found must not depend on this machine's speed; the IK as it was recorded
+    pose_checks = record.get("ik_pose_checks", False)
     found, evaluations, _ = dqn_train.validate(reg.heuristic("dqn"), [(ms, t) for t in tasks],
-                                               lambda _: dqn_train.evaluator_stack(reg, cfg["seed"], cfg["torque"]),
+                                               lambda _: dqn_train.evaluator_stack(reg, cfg["seed"], cfg["torque"],
+                                                                                   pose_checks),
                                                cfg["validation_evaluations"], None)
     assert found == best["found"]
     assert evaluations == pytest.approx(best["evaluations_to_first"], abs=1e-9)

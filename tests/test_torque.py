@@ -191,6 +191,9 @@ def test_the_ik_keeps_looking_for_a_solution_within_torque_limits(hebi16, reg, t
     ik, torque = reg.evaluator("casadi-ik"), reg.evaluator("torque")
     after = torque.evaluate(robot, task, ik.evaluate(robot, task))
     assert after.targets[1].failure == "torque"
+    # casadi-ik's pose_checks=false is that old behaviour, in a stack
+    off = EvaluatorStack([reg.evaluator("casadi-ik", pose_checks=False), torque]).evaluate(robot, task)
+    assert [t.failure for t in off.targets] == [t.failure for t in after.targets]
     ev = torque_stack.evaluate(robot, task)
     check = urdf_check(robot)
     verify(check, task, ev, ("torque",))

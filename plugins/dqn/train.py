@@ -157,8 +157,11 @@ def validation_kits(seed: int, count: int) -> list:
     return [random_kit(rng, f"validation-kit-{i}") for i in range(count)]
 
 
-def evaluator_stack(reg, seed: int, torque: bool) -> EvaluatorStack:
-    return EvaluatorStack([reg.evaluator("casadi-ik", seed=seed)] + ([reg.evaluator("torque")] if torque else []))
+def evaluator_stack(reg, seed: int, torque: bool, pose_checks: bool = True) -> EvaluatorStack:
+    """Training's and validation's evaluators; `pose_checks` is casadi-ik's option (a checkpoint's record says which
+    its validation had: `ik_pose_checks`, absent before session 14, when there was no such option)."""
+    return EvaluatorStack([reg.evaluator("casadi-ik", seed=seed, pose_checks=pose_checks)]
+                          + ([reg.evaluator("torque")] if torque else []))
 
 
 def validate(heuristic, pairs, stack_factory, evaluations: int, seconds: float | None, dives: bool = False):
@@ -316,7 +319,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     def checkpoint(path, tensors_extra=None, record_extra=None):
         # the file asks for the search the checkpoints were compared under (`AsksProbe.wants_dives`)
         save_checkpoint(path, {"state_dict": net.state_dict(), **(tensors_extra or {})}, config_blob,
-                        {"stats": stats, "dives": cfg.validation_dives, **(record_extra or {})})
+                        {"stats": stats, "dives": cfg.validation_dives, "ik_pose_checks": True,
+                         **(record_extra or {})})
 
     def save_last():
         tmp = out / "buffer.tmp.npz"
