@@ -231,9 +231,7 @@ def chain_summary(chains: Chains, sequence, lengths, targets) -> np.ndarray:
     the length L of every offset past the shoulder (no angles carry the tip farther than L from it), the surplus
     L - d, and its height over the shoulder."""
     F = chains.fixed
-    end = F[:, 0]
-    for j in range(1, F.shape[1]):
-        end = end @ F[:, j]
+    end = _tip_and_axes(F, np.zeros((len(F), F.shape[1] - 1)))[0]  # at zero angles
     shoulder = F[:, 0, :3, 3]
     L = sequence.shape[1]
     on = np.arange(L)[None, :] < np.asarray(lengths)[:, None]
