@@ -124,10 +124,16 @@ class Robot:
         pin.framesForwardKinematics(self.model, data, np.asarray(q, dtype=float))
         return data.oMf[self.tip_frame].homogeneous
 
-    def gravity_torques(self, q, payload: float = 0.0) -> np.ndarray:
-        """Static joint torques holding the arm against gravity (-z, 9.81 m/s^2): RNEA at zero velocity."""
-        model = self.model if payload == 0 else self._payload_model(payload)
-        return pin.computeGeneralizedGravity(model, model.createData(), np.asarray(q, dtype=float)).copy()
+    def gravity_torques(self, q, payload: float = 0.0, data: pin.Data | None = None) -> np.ndarray:
+        """Static joint torques holding the arm against gravity (-z, 9.81 m/s^2): RNEA at zero velocity. `data`: a
+        Data of `gravity_model(payload)` kept by a caller that asks for many poses (making one costs more than the
+        RNEA)."""
+        model = self.gravity_model(payload)
+        return pin.computeGeneralizedGravity(model, data or model.createData(), np.asarray(q, dtype=float)).copy()
+
+    def gravity_model(self, payload: float = 0.0) -> pin.Model:
+        """The model whose gravity torques `gravity_torques` computes: the arm's, with `payload` kg at the tip."""
+        return self.model if payload == 0 else self._payload_model(payload)
 
     def _payload_model(self, payload: float) -> pin.Model:
         cache = self.__dict__.setdefault("_payload_models", {})

@@ -19,10 +19,16 @@ class Torque(Configurable):
 
     def __init__(self, registry=None, *, margin):
         self.margin = float(margin)
+        self._scratch = None  # (robot, payload, its gravity model's Data) of the last pose checked
 
     def accepts(self, robot, task, q) -> bool:
-        """The test of one pose (`robot` at the task's base pose)."""
-        return within_torque_limits(robot.gravity_torques(q, task.payload), robot.chain.peak_torque, self.margin)
+        """The test of one pose (`robot` at the task's base pose). The IK asks it of many poses of one robot in a
+        row, so the robot's Data is kept between calls."""
+        s = self._scratch
+        if s is None or s[0] is not robot or s[1] != task.payload:
+            s = self._scratch = (robot, task.payload, robot.gravity_model(task.payload).createData())
+        return within_torque_limits(robot.gravity_torques(q, task.payload, s[2]), robot.chain.peak_torque,
+                                    self.margin)
 
     def evaluate(self, robot, task, previous=None) -> Evaluation:
         if previous is None:
