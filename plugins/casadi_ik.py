@@ -51,7 +51,7 @@ class CasadiIK(Configurable):
         "body_radius": Option(0.04, float, "radius of the IK-time collision points along each body (m)",
                               between(0.0, 0.5)),
         "pose_checks": Option(True, bool, "pick only solutions the stack's later pose checks accept (torque limits); "
-                                          "false: the first collision-free one, as before session 14"),
+                                          "false: the first collision-free one (the choice before this option)"),
     }
 
     def __init__(self, registry=None, *, iterations, check_every, collision_iterations, collision_restarts, restarts,

@@ -159,7 +159,7 @@ def validation_kits(seed: int, count: int) -> list:
 
 def evaluator_stack(reg, seed: int, torque: bool, pose_checks: bool = True) -> EvaluatorStack:
     """Training's and validation's evaluators; `pose_checks` is casadi-ik's option (a checkpoint's record says which
-    its validation had: `ik_pose_checks`, absent before session 14, when there was no such option)."""
+    its validation had: `ik_pose_checks`, absent from records older than the option, whose IK had none)."""
     return EvaluatorStack([reg.evaluator("casadi-ik", seed=seed, pose_checks=pose_checks)]
                           + ([reg.evaluator("torque")] if torque else []))
 
