@@ -820,7 +820,8 @@ def test_a_run_can_be_judged_on_a_named_catalogue_and_keep_every_judged_checkpoi
     kit.write_text(json.dumps({**hebi11.to_dict(), "name": "judge-kit"}))
     out = tmp_path / "run"
     summary = dqn_train.train(None, out, episodes=64, progress=False, episodes_per_batch=32, kits_per_batch=2,
-                              batch_size=32, validate_every=32, validation_count=2, validation_evaluations=3, validation_seconds=600.0,
+                              batch_size=32, validate_every=32, validation_count=2, validation_evaluations=3,
+                              validation_seconds=600.0,
                               validation_module_set=str(kit), keep_validated=True)
     validations = summary["validations"]
     assert [v["episodes"] for v in validations] == [0, 32, 64, 64]  # the start, every 32, the end

@@ -85,8 +85,9 @@ NEAR_SURFACE = (0.005, 0.06)  # m: how far outside an obstacle's face a near-sur
 
 def near_surface_target(rng, task: Task, tries: int = 20) -> Target | None:
     """A target just outside a face of one of the task's boxes (its voxels included): faces drawn by area, the point
-    uniform on the face and `NEAR_SURFACE` outside it, the axis as the protocol's (`random_axis`). In the workspace targets are
-    drawn from, clear of the base, inside no obstacle; None where the scene has no box or `tries` draws all fail.
+    uniform on the face and `NEAR_SURFACE` outside it, the axis as the protocol's (`random_axis`). In the workspace
+    targets are drawn from, clear of the base, inside no obstacle; None where the scene has no box or `tries` draws
+    all fail.
     Uniform targets rarely fall there (one of a hundred training episodes within 6 cm of an obstacle), yet the
     benchmark's sets that every method misses have such a target (docs/any-kit.md, "Clearance")."""
     boxes = [o for o in task.obstacles if o.kind == "box"]
