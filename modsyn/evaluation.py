@@ -98,6 +98,7 @@ class EvaluatorStack:
         if not evaluators:
             raise ValueError("an evaluator stack needs at least one evaluator")
         self.evaluators = list(evaluators)
+        self._pose_checks = [ev for ev in self.evaluators[1:] if isinstance(ev, PoseCheck)]
         self.evaluations = 0
         self.seconds = 0.0
 
@@ -112,7 +113,7 @@ class EvaluatorStack:
     def _refusal_kw(self, method) -> dict:
         """{"refusal": f} for the first evaluator's `method` where it takes it and later evaluators check poses:
         f(robot, task, q) is the name of the first pose check refusing q, "" when all accept it."""
-        checks = [ev for ev in self.evaluators[1:] if isinstance(ev, PoseCheck)]
+        checks = self._pose_checks
         if not checks or not _takes(method, "refusal"):
             return {}
 

@@ -22,31 +22,33 @@ class Torque(Configurable):
         self._scratch = None  # (robot, payload, its gravity model's Data) of the last pose checked
 
     def accepts(self, robot, task, q) -> bool:
-        """The test of one pose (`robot` at the task's base pose). The IK asks it of many poses of one robot in a
-        row, so the robot's Data is kept between calls."""
+        """The test of one pose (`robot` at the task's base pose)."""
+        return within_torque_limits(self._torques(robot, task.payload, q), robot.chain.peak_torque, self.margin)
+
+    def _torques(self, robot, payload, q):
+        """Static torques at q, with the robot's Data kept between calls: the IK asks for many poses of one robot in
+        a row, and making a Data costs more than the RNEA."""
         s = self._scratch
-        if s is None or s[0] is not robot or s[1] != task.payload:
-            s = self._scratch = (robot, task.payload, robot.gravity_model(task.payload).createData())
-        return within_torque_limits(robot.gravity_torques(q, task.payload, s[2]), robot.chain.peak_torque,
-                                    self.margin)
+        if s is None or s[0] is not robot or s[1] != payload:
+            s = self._scratch = (robot, payload, robot.gravity_model(payload).createData())
+        return robot.gravity_torques(q, payload, s[2])
 
     def evaluate(self, robot, task, previous=None) -> Evaluation:
         if previous is None:
             raise ValueError("the torque evaluator checks IK solutions: put an IK evaluator (casadi-ik) before it")
         robot = robot.for_task(task)  # at the task's base pose: gravity acts in the world
         peak = robot.chain.peak_torque
-        checker = robot.collision_checker_for(task)
         out = []
         for r in previous.targets:
-            tau = robot.gravity_torques(r.joint_angles, task.payload)
+            tau = self._torques(robot, task.payload, r.joint_angles)
             if not r.reached or within_torque_limits(tau, peak, self.margin):
                 out.append(TargetResult(r.reached, r.joint_angles, r.position_error, r.axis_error, r.penetration,
                                         tau, r.failure, r.alternatives, r.orientation_error))
                 continue
             found = None
-            for k, q in enumerate(r.alternatives):
-                t2 = robot.gravity_torques(q, task.payload)
-                if within_torque_limits(t2, peak, self.margin) and not checker.collides(q):
+            for k, q in enumerate(r.alternatives):  # only after an IK without the pose checks
+                t2 = self._torques(robot, task.payload, q)
+                if within_torque_limits(t2, peak, self.margin) and not robot.collision_checker_for(task).collides(q):
                     ep, ea, er = task.targets[len(out)].errors(robot.fk(q))
                     found = TargetResult(True, q, ep, ea, 0.0, t2, "", r.alternatives[k + 1:], er)
                     break
