@@ -13,7 +13,7 @@ gives the rule, and every question about "the completions of a node" is a recurs
 - `frontier(last, length, w_joints, w_mass)`: the Pareto front of (offset appended, cost added) over completions,
   from which `least_cost(..., reach_needed)` reads the least cost a completion appending enough offset must add.
 
-`Pruner(task, module_set, evaluator_names, torque_margin)` holds the necessary checks (length, base, torque) and the
+`Pruner(task, module_set, evaluator_names, torque_margin)` holds the necessary checks (length, base, tool, torque) and the
 lower bound on the cost of a node's cheapest completion that can pass them. A searcher that discards only nodes the
 checks fail, or whose bound reaches the cost of a feasible robot already found, never loses an improvement, and the
 least bound over its open nodes is a certified lower bound on the cheapest feasible cost (relative to the
@@ -31,9 +31,10 @@ import numpy as np
 from .arrangement import Arrangement
 from .chain import Chain, within_torque_limits
 from .robot import coal_shape
+from .tool_check import Blocked, blocking
 
 GRAVITY = 9.81  # pinocchio's default, which the torque evaluator uses
-CHECKS = ("length", "base", "torque")
+CHECKS = ("length", "base", "tool", "torque")
 # geometric slack in favour of keeping a robot, so that rounding never decides a check against a feasible one
 SLACK = 1e-9
 # the open segment's pose after a joint, shared: poses are only ever multiplied, never changed
@@ -211,6 +212,9 @@ class Pruner:
       whole subtree.
     - base: body 0 (the base and the first actuator's housing) does not move with the joints; if any of its shapes
       touches an obstacle, every configuration collides. Known once the first actuator is placed.
+    - tool: the end-effector's own shapes overlap an obstacle at every tip pose that reaches some target
+      (`modsyn.tool_check`); every robot ending in it fails. `unreachable()` says when that holds for every
+      end-effector of the catalogue: then no robot is feasible and no search need start.
     - torque (only with the `torque` evaluator in the stack): a lower bound on the static torque of the first joint,
       valid for every configuration that puts the tip within eps_p of a target (`torque_bound`). Complete
       arrangements only: appending modules can lower the bound, so a partial one's says nothing of its completions.
@@ -242,6 +246,7 @@ class Pruner:
         # then needs no chain of its own; dropped when it is expanded
         self._segments: dict[tuple, tuple] = {}
         self._axes: dict[tuple, tuple] = {}  # `_first_axis` by prefix
+        self._blocked: dict[int, Blocked | None] = {}  # `tool_blocked` by end-effector index
         # per module, |output - centre of mass| and |centre of mass| (`torque_bound`'s R_k and D_k terms)
         coms = [np.asarray(m.com, dtype=float) for m in ms.modules]
         self._com_offsets = [(float(np.linalg.norm(M[:3, 3] - c)), float(np.linalg.norm(c)))
@@ -283,6 +288,19 @@ class Pruner:
             return False
         return any(ps.body == 0 and self._shape_collides(coal_shape(ps.shape), ps.pose)
                    for ps in Chain.of(arrangement).shapes)
+
+    def tool_blocked(self, j: int) -> Blocked | None:
+        """The first target end-effector j is proven unable to reach (module_set index j), or None."""
+        if j not in self._blocked:
+            tool = self.ms.modules[j]
+            self._blocked[j] = next((b for i, t in enumerate(self.task.targets)
+                                     if (b := blocking(tool, t, self.task, i)) is not None), None)
+        return self._blocked[j]
+
+    def unreachable(self) -> list[Blocked] | None:
+        """When no end-effector of the catalogue passes the tool check: one proof per end-effector; else None."""
+        proofs = [self.tool_blocked(int(j)) for j in np.flatnonzero(self.ms.is_end_effector)]
+        return proofs if proofs and all(p is not None for p in proofs) else None
 
     def _first_axis(self, prefix: tuple) -> tuple[np.ndarray, np.ndarray, float]:
         """(origin o, w = z x a, |w|) of joint 1 for the arrangement prefix ending at its actuator: every complete
@@ -354,11 +372,13 @@ class Pruner:
                                     self.torque_margin * (1 + 1e-9))
 
     def reason(self, arrangement: Arrangement) -> str | None:
-        """The first check `arrangement` fails (length, base, torque), or None."""
+        """The first check `arrangement` fails (length, base, tool, torque), or None."""
         if not self.length_ok(arrangement):
             return "length"
         if self.body0_collides(arrangement):
             return "base"
+        if arrangement.complete and self.tool_blocked(arrangement.indices[-1]) is not None:
+            return "tool"
         if arrangement.complete and not self.torque_ok(arrangement):
             return "torque"
         return None
@@ -397,6 +417,9 @@ class Pruner:
                                                    for shape, origin in self.shapes[j]):
                 yield child, cost, math.inf, "base"
                 continue
+            if ms.is_end_effector[j] and self.tool_blocked(j) is not None:
+                yield child, cost, math.inf, "tool"
+                continue
             if ms.is_end_effector[j] and self.use_torque and not self.torque_ok(child):
                 yield child, cost, math.inf, "torque"
                 continue
@@ -407,5 +430,8 @@ class Pruner:
             yield child, cost, cost + extra, None
 
     def root_bound(self) -> float:
-        """The least bound over the root's children: no arrangement cheaper than it passes the length check."""
+        """The least bound over the root's children: no arrangement cheaper than it passes the length check (inf when
+        no end-effector passes the tool check)."""
+        if self.unreachable():
+            return math.inf
         return min((b for _, _, b, _ in self.expand(Arrangement(self.ms))), default=math.inf)

@@ -450,6 +450,9 @@ def search_command(task_file, set_name, searcher, heuristic, evaluators, options
     result = search(task, ms, s, stack, h, budget, seed, on_event=progress.event, on_progress=progress.tick)
     progress.show(result.seconds, result.evaluations, result.best, final=True, bound=result.lower_bound)
     answer = result.answer
+    if result.stats.get("unreachable"):
+        raise UsageFailure(f"no robot of {ms.name} can do this task (proven before any evaluation): "
+                           + "; ".join(result.stats["unreachable"]))
     if answer is None:
         raise UsageFailure("the search evaluated no complete robot within its budget")
     plugins_used = {"searcher": _plugin_entry(reg, s), "heuristic": None if h is None else {**_plugin_entry(reg, h),

@@ -244,21 +244,26 @@ def search(task: Task, module_set: ModuleSet, searcher, evaluator: EvaluatorStac
     for part in [*evaluator.evaluators, heuristic]:
         if isinstance(part, Prepares):
             part.prepare(module_set, task)
-    floor = None
-    if task.w_joints >= 0 and task.w_mass >= 0:
-        from .bounds import Pruner
-        floor = Pruner(task, module_set).root_bound()
+    from .bounds import Pruner
+    pruner = Pruner(task, module_set)
     ctx = SearchContext(task, module_set, evaluator, heuristic, budget, seed, on_event)
-    ctx.floor = floor
-    try:
-        for _ in searcher.run(ctx):
-            _note_bound(ctx)
-            if on_progress:
-                on_progress(ctx)
-            if ctx.out_of_budget():
-                break
-    except BudgetExhausted:
-        pass
+    if task.w_joints >= 0 and task.w_mass >= 0:
+        ctx.floor = pruner.root_bound()
+    unreachable = pruner.unreachable()
+    if unreachable:
+        # proven before any evaluation: every end-effector overlaps an obstacle at some target, whatever holds it
+        ctx.lower_bound = math.inf
+        ctx.stats["unreachable"] = [b.message() for b in unreachable]
+    else:
+        try:
+            for _ in searcher.run(ctx):
+                _note_bound(ctx)
+                if on_progress:
+                    on_progress(ctx)
+                if ctx.out_of_budget():
+                    break
+        except BudgetExhausted:
+            pass
     _note_bound(ctx)
     return SearchResult(ctx.best, None if ctx.best else ctx.best_infeasible, ctx.history, ctx.evaluations,
                         ctx.elapsed(), ctx.stopped_by, ctx.heuristic_calls, ctx.stats, ctx.bound(),

@@ -139,7 +139,7 @@ def test_runs_are_what_search_gives_for_the_same_seed_and_budget(pooled, tasks):
 def test_csv_holds_one_row_per_run_file(pooled):
     rows = read_csv(pooled / "runs.csv")
     assert list(rows[0]) == ["set", "method", "task", "found", "first_seconds", "first_evaluations", "first_cost",
-                             "best_cost", "evaluations", "seconds", "stopped_by"]
+                             "best_cost", "evaluations", "seconds", "stopped_by", "proven_infeasible"]
     records = {(r["method"], r["task"]): r for r in map(json.loads, map(Path.read_text, run_files(pooled)))}
     assert len(rows) == len(records) == 6
     for row in rows:
@@ -150,6 +150,7 @@ def test_csv_holds_one_row_per_run_file(pooled):
         assert float(row["first_cost"]) == r["first"]["cost"]
         assert float(row["best_cost"]) == r["best"]["cost"]
         assert int(row["evaluations"]) == r["evaluations"] and float(row["seconds"]) == r["seconds"]
+        assert row["proven_infeasible"] == "false" and not r.get("proven_infeasible")
 
 
 def close(cell: str, value: float, digits: int) -> bool:

@@ -29,7 +29,7 @@ PAPER = {
 }
 PAPER_SETS = 50
 CSV_COLUMNS = ["set", "method", "task", "found", "first_seconds", "first_evaluations", "first_cost", "best_cost",
-               "evaluations", "seconds", "stopped_by"]
+               "evaluations", "seconds", "stopped_by", "proven_infeasible"]
 TABLE_HEADER = ["method", "time to first, mean (s)", "std (s)", "mean (min)", "std (min)", "evaluations to first",
                 "cost of first", "best cost at end", "none found", "time / DQN", "evaluations / DQN"]
 
@@ -42,7 +42,8 @@ def run_rows(records: list[dict]) -> list[dict]:
         rows.append({"set": r["set"], "method": r["method"], "task": r["task"], "found": bool(r["found"]),
                      "first_seconds": first and first["seconds"], "first_evaluations": first and first["evaluations"],
                      "first_cost": first and first["cost"], "best_cost": best and best["cost"],
-                     "evaluations": r["evaluations"], "seconds": r["seconds"], "stopped_by": r["stopped_by"]})
+                     "evaluations": r["evaluations"], "seconds": r["seconds"], "stopped_by": r["stopped_by"],
+                     "proven_infeasible": bool(r.get("proven_infeasible"))})
     rows.sort(key=lambda x: (x["set"], method_order(x["method"]), x["task"]))
     return rows
 
@@ -76,6 +77,7 @@ def method_stats(rows: list[dict]) -> dict:
     found = [r for r in rows if r["found"]]
     t = [r["first_seconds"] for r in found]
     return {"runs": len(rows), "found": len(found), "not_found": len(rows) - len(found),
+            "proven_infeasible": sum(1 for r in rows if r.get("proven_infeasible")),
             "first_seconds_mean": _mean(t), "first_seconds_std": _std(t),
             "first_evaluations_mean": _mean([r["first_evaluations"] for r in found]),
             "first_cost_mean": _mean([r["first_cost"] for r in found]),
@@ -122,7 +124,8 @@ def table_cells(method: str, s: dict) -> list[str]:
     t, sd = s["first_seconds_mean"], s["first_seconds_std"]
     return [method, _fmt(t, 2), _fmt(sd, 2), _fmt(t and t / 60, 3), _fmt(sd and sd / 60, 3),
             _fmt(s["first_evaluations_mean"], 2), _fmt(s["first_cost_mean"], 3), _fmt(s["best_cost_mean"], 3),
-            f"{s['not_found']}/{s['runs']}", _fmt(s["time_ratio"], 2), _fmt(s["evaluations_ratio"], 2)]
+            f"{s['not_found']}/{s['runs']}" + (f" ({s['proven_infeasible']} proven infeasible)"
+                                               if s.get("proven_infeasible") else ""), _fmt(s["time_ratio"], 2), _fmt(s["evaluations_ratio"], 2)]
 
 
 ANYTIME_TEXT = ("`anytime.md` (and `anytime.csv`, one row per module set and method): the best cost at the "
@@ -157,7 +160,8 @@ def table_md(records: list[dict], rows: list[dict]) -> str:
                  f"search seed {', '.join(map(str, seeds))}.")
     lines += ["- Figures are means over the task sets where the method found a feasible robot, as in the paper; "
               "std is the sample standard deviation (n - 1) over the same sets; \"none found\" counts the task sets "
-              "with no feasible robot within the budget. Time is search time (from the start of `search()`; worker "
+              "with no feasible robot within the budget, and of those the ones proven to have none (a necessary check no robot "
+              "of the catalogue passes, before any evaluation, or every arrangement ruled out). Time is search time (from the start of `search()`; worker "
               "start-up and an untimed warm-up of each worker are excluded); evaluations count complete robots "
               "evaluated up to and including the first feasible one. Ratios are to best-first+dqn on this machine; "
               f"in the paper rows, to the paper's DQN. Rows marked \"{PAPER_LABEL}\" are the paper's Table 1.", ""]

@@ -1,0 +1,274 @@
+"""The tool check (`modsyn.tool_check`): a proof that an end-effector cannot reach a target, held against poses sampled
+within the task's tolerances, a real robot's collision checker at configurations that reach the target, the
+evaluator's verdict, and the searches that use it."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import coal
+import numpy as np
+import pytest
+
+from modsyn.arrangement import Arrangement
+from modsyn.bounds import Pruner
+from modsyn.module import Module
+from modsyn.moduleset import ModuleSet
+from modsyn.registry import registry
+from modsyn.robot import Robot, coal_shape
+from modsyn.rotations import rotation_about
+from modsyn.search import Budget, search
+from modsyn.task import Box, Target, Task, random_task
+from modsyn.tool_check import blocking
+
+import small_tasks as st
+from modsyn_plugins.exhaustive import Exhaustive
+
+HANDMADE = str(Path(__file__).resolve().parents[1] / "bench" / "catalogues" / "handmade-6dof.json")
+
+
+def _tf(T):
+    tf = coal.Transform3s()
+    tf.setRotation(np.array(T[:3, :3]))
+    tf.setTranslation(np.array(T[:3, 3]))
+    return tf
+
+
+def tool_collides(tool, T_tip, task) -> bool:
+    """Whether the end-effector's shapes, its tip at T_tip, touch an obstacle (coal, as the collision checker)."""
+    to_input = T_tip @ np.linalg.inv(tool.transform.matrix)
+    for s in tool.shapes:
+        tf = _tf(to_input @ s.origin.matrix)
+        for o in task.obstacles:
+            if coal.collide(coal_shape(s), tf, o.coal(), _tf(o.placement), coal.CollisionRequest(),
+                            coal.CollisionResult()):
+                return True
+    return False
+
+
+def admissible_poses(target, task, rng, n):
+    """Tip poses the reach rule accepts for `target`, a third of them on the tolerances' edges."""
+    theta = math.acos(1.0 - task.eps_n)
+    out = []
+    for k in range(n):
+        edge = k % 3 == 0
+        u = rng.normal(size=3)
+        u *= (task.eps_p if edge else task.eps_p * rng.uniform() ** (1 / 3)) / np.linalg.norm(u)
+        if target.full_pose:
+            w = rng.normal(size=3)
+            w *= (task.eps_r if edge else task.eps_r * rng.uniform()) / np.linalg.norm(w)
+            R = Robot_exp(w) @ target.orientation
+        else:
+            R0 = rotation_about(target.axis)
+            phi = theta if edge else theta * math.sqrt(rng.uniform())
+            a = rng.uniform(0, 2 * math.pi)
+            tilt = R0 @ np.array([math.cos(a), math.sin(a), 0.0]) * phi
+            s = rng.uniform(0, 2 * math.pi)
+            spin = np.array([[math.cos(s), -math.sin(s), 0], [math.sin(s), math.cos(s), 0], [0, 0, 1]])
+            R = Robot_exp(tilt) @ R0 @ spin
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, target.position + u
+        # the sample really is admissible, by the task's own rule (with a hair of slack for the edge)
+        e_p, e_n, e_r = task.errors(target, T)
+        assert e_p <= task.eps_p * (1 + 1e-9) and (e_r <= task.eps_r * (1 + 1e-9) if target.full_pose
+                                                   else e_n <= task.eps_n * (1 + 1e-9) + 1e-12)
+        out.append(T)
+    return out
+
+
+def Robot_exp(w):
+    """Rodrigues' formula, written here so that the sampler does not share the proof's exponential map."""
+    w = np.asarray(w, dtype=float)
+    a = np.linalg.norm(w)
+    if a < 1e-15:
+        return np.eye(3)
+    k = w / a
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
+
+
+def hebi_tool():
+    return registry().module_set("hebi-11")["tool"]
+
+
+def box_tool():
+    """A made-up end-effector that is not a solid of revolution about its axis (a flat blade off the axis), so the
+    proof has to cover its spin."""
+    d = hebi_tool().to_dict()
+    d["name"] = "blade"
+    d["shapes"] = [{"type": "box", "size": [0.08, 0.01, 0.04], "origin": {"xyz": [0.03, 0.0, 0.03], "rpy": [0, 0, 0]}}]
+    return Module.from_dict(d)
+
+
+# -- the proof against sampled poses ------------------------------------------------------------------------------
+def test_a_tool_buried_in_a_box_is_proven_blocked_and_every_sampled_pose_collides():
+    tool = hebi_tool()
+    target = Target(np.array([0.5, 0.1, 0.3]), np.array([0.3, -0.2, 1.0]))
+    # the box around the tool's shape at the target, 6 cm on a side: deeper than the tolerances can move it
+    centre = target.position - 0.025 * target.axis
+    task = Task((target,), boxes=(Box(tuple(centre), (0.06, 0.06, 0.06)),))
+    proof = blocking(tool, target, task)
+    assert proof is not None and proof.obstacles == (0,)
+    assert "target 0" in proof.message() and "obstacle 0 (box" in proof.message()
+    rng = np.random.default_rng(1)
+    assert all(tool_collides(tool, T, task) for T in admissible_poses(target, task, rng, 1500))
+
+
+def test_a_tool_that_can_dodge_within_the_tolerances_is_not_proven_blocked():
+    tool = hebi_tool()  # a cylinder of radius 1.5 cm, 0.2-4.8 cm behind the tip
+    target = Target(np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    # a wall whose face is 1.2 cm from the tool axis: the target's own pose overlaps it by 3 mm
+    task = Task((target,), boxes=(Box((0.062, 0.0, 0.0), (0.1, 0.3, 0.3)),))
+    T = np.eye(4)
+    assert tool_collides(tool, T, task)
+    T[0, 3] = -0.005  # half the position tolerance away from the wall: free
+    assert task.reached(target, T) and not tool_collides(tool, T, task)
+    assert blocking(tool, target, task) is None
+
+
+def test_a_proof_out_of_budget_is_no_proof():
+    tool = hebi_tool()
+    target = Target(np.array([0.5, 0.1, 0.3]), np.array([0.3, -0.2, 1.0]))
+    centre = target.position - 0.025 * target.axis
+    # a 1.5 cm cube on the tool's axis: blocked (the tolerances move that point by at most 1.35 cm), in a few cells
+    task = Task((target,), boxes=(Box(tuple(centre), (0.015, 0.015, 0.015)),))
+    proof = blocking(tool, target, task)
+    assert proof is not None and proof.cells > 1
+    assert blocking(tool, target, task, max_cells=proof.cells - 1) is None
+
+
+@pytest.mark.parametrize("full_pose", [False, True])
+def test_every_proof_on_protocol_tasks_holds_for_sampled_poses(full_pose):
+    """Soundness on the benchmark's own task stream (seed 7), for three tools (one not symmetric about its axis),
+    with axis targets and with the same targets as full poses."""
+    tools = [registry().module_set(HANDMADE)["gripper"], hebi_tool(), box_tool()]
+    rng = np.random.default_rng(7)
+    sample_rng = np.random.default_rng(0)
+    proofs = refuted_near = 0
+    for _ in range(50):
+        task = random_task(rng)
+        if full_pose:
+            poses = [Target(t.position, None, rotation_about(t.axis)) for t in task.targets]
+            task = task.with_targets(tuple(poses))
+        for tool in tools:
+            for i, t in enumerate(task.targets):
+                proof = blocking(tool, t, task, i)
+                samples = admissible_poses(t, task, sample_rng, 200 if proof else 20)
+                hits = [tool_collides(tool, T, task) for T in samples]
+                if proof is not None:
+                    proofs += 1
+                    assert all(hits), (tool.name, i)
+                elif any(hits):
+                    refuted_near += 1
+    # the check proves something on this stream (handmade-6dof's gripper: sets 22 and 43), and declines targets
+    # where some sampled pose collides but not every one
+    assert proofs >= 2 and refuted_near >= 5
+
+
+# -- a real robot at the target -----------------------------------------------------------------------------------
+def _buried_target_task():
+    """A hebi-11 robot at a collision-free configuration, its tip's pose the target, and a box around its tool (the
+    box is axis-aligned and the tool is not, so the tip lies outside it)."""
+    ms = registry().module_set("hebi-11")
+    arrangement = Arrangement.parse(ms, "base-up > X5-9 > link-0.50-twist > X5-9 > bracket-light-right > X5-9 > tool")
+    robot = Robot(arrangement)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(robot.chain.lower, robot.chain.upper)
+    while robot.collision_checker(()).collides(q):
+        q = rng.uniform(robot.chain.lower, robot.chain.upper)
+    T = robot.fk(q)
+    target = Target(T[:3, 3].copy(), T[:3, 2].copy())
+    # 1-6 cm behind the tip along its axis (a task file may not put the target itself inside an obstacle)
+    centre = target.position - 0.035 * target.axis
+    task = Task((target,), boxes=(Box(tuple(centre), (0.05, 0.05, 0.05)),), name="buried", module_set="hebi-11")
+    return ms, arrangement, robot, q, task
+
+
+def test_every_configuration_of_a_real_robot_that_reaches_a_proven_target_collides():
+    ms, arrangement, robot, q, task = _buried_target_task()
+    assert Pruner(task, ms).reason(arrangement) == "tool"
+    checker = robot.collision_checker(task.obstacles)
+    rng = np.random.default_rng(5)
+    reaching = 0
+    for _ in range(3000):
+        q2 = q + rng.normal(scale=0.01, size=len(q))
+        if task.reached(task.targets[0], robot.fk(q2)):
+            reaching += 1
+            assert checker.collides(q2)
+    assert reaching >= 50
+
+
+def test_a_search_on_a_task_no_robot_can_do_stops_before_any_evaluation(tmp_path):
+    from click.testing import CliRunner
+    from modsyn.cli import main
+    ms, _, _, _, task = _buried_target_task()
+    result = search(task, ms, Exhaustive(stop_at_first=True, order="bound"), st.stack_for(("casadi-ik",)), None,
+                    Budget(seconds=30))
+    assert result.evaluations == 0 and not result.feasible and result.lower_bound == math.inf
+    summary = result.summary()
+    assert summary["proven_infeasible"] and summary["stopped_by"] == "exhausted"
+    assert "target 0: the end-effector 'tool' overlaps obstacle 0" in summary["stats"]["unreachable"][0]
+    path = tmp_path / "buried.json"
+    task.save(path)
+    out = CliRunner().invoke(main, ["search", str(path), "--time-limit", "10", "--out", str(tmp_path / "out")])
+    assert out.exit_code != 0
+    assert "no robot of hebi-11 can do this task" in out.output and "target 0" in out.output
+    assert not (tmp_path / "out" / "result.json").exists()
+
+
+# -- a catalogue with two tools: the blocked one is pruned, the other one used --------------------------------------
+def test_a_blocked_tool_is_pruned_and_the_search_finds_the_robot_with_the_other():
+    hebi = registry().module_set("hebi-11").subset(st.REDUCED_11, name="hebi-11-two-tools", n_max=8)
+    d = hebi["tool"].to_dict()
+    # a flange: a disc of radius 8 cm just behind the tip (hebi-11's tool is a rod of radius 1.5 cm)
+    d["name"] = "flange-tool"
+    d["shapes"] = [{"type": "cylinder", "radius": 0.08, "length": 0.01, "origin": {"xyz": [0.0, 0.0, 0.045]}}]
+    ms = ModuleSet("hebi-11-two-tools", [*hebi.modules, Module.from_dict(d)], n_max=8)
+    maker = Arrangement.parse(ms, "base-up > X5-9 > bracket-light-right > X5-9 > link-0.50-twist > X5-9 > tool")
+    robot = Robot(maker)
+    rng = np.random.default_rng(11)
+    # a block beside the tip, 5-13 cm off its axis and 3 cm either side of the flange's plane, turned with the tip:
+    # the flange reaches 3 cm into it, the rod ends 3.5 cm short of it
+    for _ in range(2000):
+        q = rng.uniform(robot.chain.lower, robot.chain.upper)
+        T = robot.fk(q)
+        target = Target(T[:3, 3].copy(), T[:3, 2].copy())
+        box = Box(tuple(T[:3, 3] + T[:3, :3] @ np.array([0.09, 0.0, -0.005])), (0.08, 0.08, 0.06), T[:3, :3])
+        if not robot.collision_checker((box,)).collides(q) and not box.contains(target.position):
+            break
+    else:
+        raise AssertionError("no configuration clear of the box")
+    task = Task((target,), boxes=(box,), name="two-tools")
+    pruner = Pruner(task, ms)
+    flanged = Arrangement.parse(ms, "base-up > X5-9 > bracket-light-right > X5-9 > link-0.50-twist > X5-9 > "
+                                    "flange-tool")
+    assert pruner.reason(flanged) == "tool" and pruner.reason(maker) is None
+    assert pruner.unreachable() is None
+    # the evaluator, asked anyway, does not reach the target with the flange
+    stack = st.stack_for(("casadi-ik",))
+    assert not stack.evaluate(flanged, task).targets[0].reached
+    seen = {}
+    result = search(task, ms, Exhaustive(stop_at_first=True, order="bound"), stack, None, Budget(seconds=120),
+                    on_progress=lambda ctx: seen.setdefault("ctx", ctx))
+    assert result.feasible and result.best.arrangement.names[-1] == "tool"
+    assert result.stats["pruned"]["tool"] > 0
+    assert all(a.names[-1] != "flange-tool" for a in seen["ctx"].cache)
+
+
+def test_the_benchmark_counts_a_set_proven_infeasible(tmp_path):
+    from click.testing import CliRunner
+    import csv
+    from modsyn.cli import main
+    _, _, _, _, task = _buried_target_task()
+    (tmp_path / "tasks").mkdir()
+    task.save(tmp_path / "tasks" / "set-000.json")
+    out = CliRunner().invoke(main, ["bench", "--set", "hebi-11", "--sets", str(tmp_path / "tasks"), "--methods",
+                                    "exhaustive,genetic", "--max-evaluations", "5", "--workers", "1",
+                                    "--no-progress", "--out", str(tmp_path / "bench")])
+    assert out.exit_code == 0, out.output
+    with open(tmp_path / "bench" / "runs.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["method"] for r in rows} == {"exhaustive", "genetic"}
+    assert all(r["proven_infeasible"] == "true" and r["evaluations"] == "0" for r in rows)
+    table = (tmp_path / "bench" / "table.md").read_text()
+    assert table.count("| 1/1 (1 proven infeasible) |") == 2
