@@ -31,7 +31,9 @@ import numpy as np
 from .arrangement import Arrangement
 from .chain import Chain, within_torque_limits
 from .robot import coal_shape
-from .tool_check import Blocked, blocking
+from .tool_check import Allowance, Blocked, blocking
+
+TOOL_QUERIES = 100_000  # distance queries the tool check may spend per end-effector over a task's targets (~1 s)
 
 GRAVITY = 9.81  # pinocchio's default, which the torque evaluator uses
 CHECKS = ("length", "base", "tool", "torque")
@@ -292,9 +294,9 @@ class Pruner:
     def tool_blocked(self, j: int) -> Blocked | None:
         """The first target end-effector j is proven unable to reach (module_set index j), or None."""
         if j not in self._blocked:
-            tool = self.ms.modules[j]
+            tool, allowance = self.ms.modules[j], Allowance(TOOL_QUERIES)
             self._blocked[j] = next((b for i, t in enumerate(self.task.targets)
-                                     if (b := blocking(tool, t, self.task, i)) is not None), None)
+                                     if (b := blocking(tool, t, self.task, i, allowance=allowance)) is not None), None)
         return self._blocked[j]
 
     def unreachable(self) -> list[Blocked] | None:

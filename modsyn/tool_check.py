@@ -14,8 +14,9 @@ because the exponential map of SO(3) is 1-Lipschitz (non-negative curvature) and
 phi |x|. For convex shapes the penetration depth moves by at most the Hausdorff distance (support functions do), so a
 depth greater than delta at T_c proves every pose of the cell collides. A cell whose centre is admissible and
 collision-free disproves the claim; anything else is split in two along its widest term. Only convex primitives take
-part (boxes, spheres, cylinders, capsules; a mesh is left out, which can only weaken the check), and a budget of
-cells bounds the work: running out means "not proven", never "blocked".
+part (boxes, spheres, cylinders, capsules; a mesh is left out, which can only weaken the check). Budgets bound the
+work, in cells per target and in distance queries per target and per caller (`Allowance`: a task of many targets
+among many obstacles stays cheap): running out means "not proven", never "blocked".
 
 The proof holds relative to what the evaluators call a collision (coal, no security margin), as the Pruner's base
 check does.
@@ -34,7 +35,15 @@ from .rotations import rotation_about
 CONVEX = ("box", "sphere", "cylinder", "capsule")
 DEPTH_TOL = 1e-6   # coal's EPA returns depths to about this: a margin in favour of "not proven"
 SLACK = 1e-9       # the tolerances are widened by this, so that rounding never proves a reachable target blocked
-MAX_CELLS = 4000   # per (end-effector, target); a blocked target near the tolerance's edge needs a few hundred
+MAX_CELLS = 4000   # per (end-effector, target); the blocked targets of the benchmark's tasks take 19-103
+MAX_QUERIES = 20_000  # coal distance queries per (end-effector, target): about 0.2 s
+
+
+class Allowance:
+    """Distance queries the proofs of one caller may still spend, together."""
+
+    def __init__(self, queries: int):
+        self.left = int(queries)
 
 
 @dataclass(frozen=True)
@@ -76,13 +85,20 @@ class _Tool:
             if s.type not in CONVEX:
                 continue
             P = to_tip @ s.origin.matrix
-            d = np.asarray(s.dims, dtype=float)
-            half = {"box": d / 2, "sphere": np.full(3, d[0]), "cylinder": np.array([d[0], d[0], d[1] / 2]),
-                    "capsule": np.array([d[0], d[0], d[1] / 2 + d[0]])}[s.type]
-            self.items.append((coal_shape(s), P, float(np.linalg.norm(P[:3, 3]) + np.linalg.norm(half))))
+            self.items.append((coal_shape(s), P, float(np.linalg.norm(P[:3, 3]) + np.linalg.norm(_half(s)))))
         self.radius = max((r for _, _, r in self.items), default=0.0)
         # spin about the tool axis changes nothing when every shape is a solid of revolution about it
         self.symmetric = all(_about_axis(shape, P) for shape, P, _ in self.items)
+
+
+def _half(shape) -> np.ndarray:
+    """Half the extents of a convex primitive's bounding box, in its own frame."""
+    d = np.asarray(shape.dims, dtype=float)
+    if shape.type == "box":
+        return d / 2
+    if shape.type == "sphere":
+        return np.full(3, d[0])
+    return np.array([d[0], d[0], d[1] / 2 + (d[0] if shape.type == "capsule" else 0.0)])
 
 
 def _about_axis(shape, P) -> bool:
@@ -94,9 +110,13 @@ def _about_axis(shape, P) -> bool:
     return False
 
 
-def blocking(tool, target, task, target_index: int = 0, max_cells: int = MAX_CELLS) -> Blocked | None:
+def blocking(tool, target, task, target_index: int = 0, max_cells: int = MAX_CELLS,
+             allowance: Allowance | None = None) -> Blocked | None:
     """A proof that `tool` (an end-effector Module) overlaps an obstacle at every pose reaching `target` within the
-    task's tolerances, or None when there is a collision-free such pose or no proof within `max_cells`."""
+    task's tolerances, or None when there is a collision-free such pose or no proof within `max_cells` cells and
+    MAX_QUERIES queries (and what is left of `allowance`, which the queries spend)."""
+    allowance = allowance or Allowance(MAX_QUERIES)
+    queries = min(MAX_QUERIES, allowance.left)
     shapes = _Tool(tool)
     if not shapes.items or not task.obstacles:
         return None
@@ -141,6 +161,10 @@ def blocking(tool, target, task, target_index: int = 0, max_cells: int = MAX_CEL
             delta = h_u + h_rot * radius
             tf = _tf(T @ P)
             for k, obs, otf in obstacles:
+                queries -= 1
+                allowance.left -= 1
+                if queries < 0:
+                    return None
                 result.clear()
                 d = coal.distance(shape, tf, obs, otf, request, result)
                 free = free and d > 0.0
@@ -174,11 +198,11 @@ def _spin(s: float) -> np.ndarray:
     return np.array([[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]])
 
 
-def blocked_targets(tool, task, max_cells: int = MAX_CELLS) -> list[Blocked]:
-    """Every target of `task` that `tool` is proven unable to reach."""
+def blocked_targets(tool, task, max_cells: int = MAX_CELLS, allowance: Allowance | None = None) -> list[Blocked]:
+    """Every target of `task` that `tool` is proven unable to reach (within the budgets)."""
     out = []
     for i, t in enumerate(task.targets):
-        b = blocking(tool, t, task, i, max_cells)
+        b = blocking(tool, t, task, i, max_cells, allowance)
         if b is not None:
             out.append(b)
     return out

@@ -19,7 +19,7 @@ from modsyn.robot import Robot, coal_shape
 from modsyn.rotations import rotation_about
 from modsyn.search import Budget, search
 from modsyn.task import Box, Target, Task, random_task
-from modsyn.tool_check import blocking
+from modsyn.tool_check import Allowance, blocking
 
 import small_tasks as st
 from modsyn_plugins.exhaustive import Exhaustive
@@ -91,6 +91,16 @@ def hebi_tool():
     return registry().module_set("hebi-11")["tool"]
 
 
+def ball_tool():
+    """A made-up end-effector of a sphere and a capsule, both off the tool axis."""
+    d = hebi_tool().to_dict()
+    d["name"] = "ball"
+    d["shapes"] = [{"type": "sphere", "radius": 0.02, "origin": {"xyz": [0.01, 0.0, 0.03]}},
+                   {"type": "capsule", "radius": 0.01, "length": 0.03, "origin": {"xyz": [0.0, 0.01, 0.01],
+                                                                                 "rpy": [0.3, 0.0, 0.0]}}]
+    return Module.from_dict(d)
+
+
 def box_tool():
     """A made-up end-effector that is not a solid of revolution about its axis (a flat blade off the axis), so the
     proof has to cover its spin."""
@@ -135,13 +145,17 @@ def test_a_proof_out_of_budget_is_no_proof():
     proof = blocking(tool, target, task)
     assert proof is not None and proof.cells > 1
     assert blocking(tool, target, task, max_cells=proof.cells - 1) is None
+    # and out of distance queries: the allowance, shared by a caller's proofs, is spent and no more
+    allowance = Allowance(10)
+    assert blocking(tool, target, task, allowance=allowance) is None and allowance.left == -1
 
 
 @pytest.mark.parametrize("full_pose", [False, True])
 def test_every_proof_on_protocol_tasks_holds_for_sampled_poses(full_pose):
-    """Soundness on the benchmark's own task stream (seed 7), for three tools (one not symmetric about its axis),
-    with axis targets and with the same targets as full poses."""
-    tools = [registry().module_set(HANDMADE)["gripper"], hebi_tool(), box_tool()]
+    """Soundness on the benchmark's own task stream (seed 7), for four tools (a cylinder, a blade and a ball with a
+    capsule, the last two not symmetric about the tool axis), with axis targets and with the same targets as full
+    poses."""
+    tools = [registry().module_set(HANDMADE)["gripper"], hebi_tool(), box_tool(), ball_tool()]
     rng = np.random.default_rng(7)
     sample_rng = np.random.default_rng(0)
     proofs = refuted_near = 0
