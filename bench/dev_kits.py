@@ -5,7 +5,7 @@ protocol task each (`random_task(default_rng(99), 10 targets, up to 10 voxels)`)
 most --evaluations). Prints found, median and mean evaluations to first, mean time to first, per search.
 
     python bench/dev_kits.py WEIGHTS [--count 10] [--evaluations N] [--searches algorithm1,probe,dives,genetic]
-                                     [--cost-share 1] [--explore K] [--kit FILE ...]
+                                     [--cost-share 1] [--explore K] [--kit FILE ...] [--ik-option KEY=VALUE ...]
 
 `--kit FILE` (repeatable) searches those catalogues instead, --count tasks each (same task stream): kits of other
 kinds than the generator's (imported from HRDF or Timor files, written by hand) that no benchmark uses, because 60
@@ -43,6 +43,8 @@ def main() -> None:
     ap.add_argument("--searches", default="algorithm1,dives")
     ap.add_argument("--cost-share", type=float, default=1.0, help="the dqn heuristic's cost_share")
     ap.add_argument("--explore", type=int, default=0, help="the best-first searches' explore option")
+    ap.add_argument("--ik-option", action="append", default=[], metavar="KEY=VALUE",
+                    help="an option of the casadi-ik evaluator (repeatable), e.g. restarts=32")
     ap.add_argument("--kit", action="append", default=[], help="a catalogue (file or installed name) to search instead "
                                                                "(repeatable)")
     args = ap.parse_args()
@@ -53,6 +55,7 @@ def main() -> None:
     else:
         kits = [random_kit(kits_rng, f"dev-kit-{i}") for i in range(args.count)]
     tasks = [random_task(tasks_rng, 10, 10, name=f"dev-{i}") for i in range(len(kits))]
+    ik_options = reg.options("evaluators", "casadi-ik", dict(kv.split("=", 1) for kv in args.ik_option), text=True)
     heuristic = reg.heuristic("dqn", weights=args.weights, cost_share=args.cost_share)
     for name in args.searches.split(","):
         searcher, options, guided = SEARCHES[name]
@@ -60,7 +63,8 @@ def main() -> None:
             options = {**options, "explore": args.explore}
         found, t0, per_kit = [], time.perf_counter(), {}
         for ms, task in zip(kits, tasks):
-            stack = EvaluatorStack([reg.evaluator(e) for e in default_evaluators(ms, task)])
+            stack = EvaluatorStack([reg.evaluator(e, **(ik_options if e == "casadi-ik" else {}))
+                                    for e in default_evaluators(ms, task)])
             r = search(task, ms, reg.searcher(searcher, **options), stack, heuristic if guided else None,
                        Budget(args.seconds, args.evaluations, True))
             if r.first_feasible:

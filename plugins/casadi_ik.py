@@ -9,7 +9,9 @@ clock checked between them when a deadline is given):
    accept (`refusal`, e.g. torque limits) wins; solved targets stop iterating;
 2. targets whose pose solutions all collide get a second batched LM whose residual adds interpenetration depths of
    points along the bodies against the obstacle boxes and against each other (the IK-time approximation of the
-   collision constraint), restarted from their pose solutions; coal again has the last word.
+   collision constraint), restarted from their pose solutions; coal again has the last word;
+3. targets still not reached get `retry_restarts` fresh random restarts through stages 1 and 2 (a second round):
+   16 restarts miss solutions that more find, and a reached target pays nothing for the second round.
 """
 from __future__ import annotations
 
@@ -50,16 +52,18 @@ class CasadiIK(Configurable):
                                              "ones)", between(1, 1024)),
         "body_radius": Option(0.04, float, "radius of the IK-time collision points along each body (m)",
                               between(0.0, 0.5)),
+        "retry_restarts": Option(48, int, "fresh restarts, through both stages again, for a target the first ones "
+                                          "did not reach (0: none)", between(0, 1024)),
         "pose_checks": Option(True, bool, "pick only solutions the stack's later pose checks accept (torque limits); "
                                           "false: the first collision-free one (the choice before this option)"),
     }
 
     def __init__(self, registry=None, *, iterations, check_every, collision_iterations, collision_restarts, restarts,
-                 seed, body_radius, pose_checks):
+                 seed, body_radius, pose_checks, retry_restarts):
         # typed, checked and defaulted by the option table (Configurable)
         self.iterations, self.check_every, self.collision_iterations = iterations, check_every, collision_iterations
         self.collision_restarts, self.restarts, self.seed = collision_restarts, restarts, seed
-        self.body_radius, self.pose_checks = body_radius, pose_checks
+        self.body_radius, self.pose_checks, self.retry_restarts = body_radius, pose_checks, retry_restarts
 
     def prepare(self, module_set, task) -> None:
         """Build (and on a new machine compile) the CasADi steps this task can need, before any clock starts."""
@@ -122,6 +126,7 @@ class CasadiIK(Configurable):
                 complete = False
                 break
             complete = self._solve(chunk, pairs, checkers, Qs, Ps, jm, results, deadline, refusal) and complete
+            complete = self._second_round(chunk, pairs, checkers, Ps, jm, results, deadline, refusal) and complete
             if fail_fast is not None and not all(results[(k, i)].reached for k, i, _ in chunk):
                 skipped = True
                 break
@@ -216,6 +221,33 @@ class CasadiIK(Configurable):
                     again = again if again.penetration < before.penetration else before
                 results[it[:2]] = again
         return True
+
+    def _second_round(self, chunk, pairs, checkers, Ps, jm, results, deadline, refusal) -> bool:
+        """Fresh restarts (`retry_restarts` each, seeded by robot and target) for the targets of `chunk` the first
+        round did not reach; an answer they reach replaces the first round's, which otherwise stands. False when the
+        deadline cut them short."""
+        again = [(k, i) for k, i, _ in chunk if not results[(k, i)].reached and results[(k, i)].failure != "time"]
+        if not again or not self.retry_restarts:
+            return True
+        R = self.retry_restarts
+        Qs, items = {}, []
+        for k, i in again:
+            robot, task = pairs[k]
+            chain, n = robot.chain, robot.n_joints
+            if k not in Qs:
+                Qs[k] = np.zeros((jm, len(task.targets) * R))
+            rng = np.random.default_rng([self.seed, zlib.crc32(str(robot.arrangement).encode()), 1, i])
+            Qs[k][:n, i * R:(i + 1) * R] = rng.uniform(chain.lower[:, None], chain.upper[:, None], (n, R))
+            items.append((k, i, R))
+        second, complete = {}, True
+        for part in _chunks(items, CHUNK_COLUMNS):
+            if not self._solve(part, pairs, checkers, Qs, Ps, jm, second, deadline, refusal):
+                complete = False
+                break
+        for key, r in second.items():
+            if r.reached:
+                results[key] = r
+        return complete
 
     @staticmethod
     def _w_axis(task) -> float:

@@ -627,10 +627,10 @@ def test_shipped_network_repeats_its_recorded_validation(set_name):
     ms = reg.module_set(set_name)
     assert cfg["modules"] == list(ms.names) and cfg["n_max"] == ms.n_max
     # an evaluation budget only: what is found must not depend on this machine's speed; the IK as it was recorded
-    pose_checks = record.get("ik_pose_checks", False)
+    pose_checks, retry = record.get("ik_pose_checks", False), record.get("ik_retry_restarts", 0)
     found, evaluations, _ = dqn_train.validate(reg.heuristic("dqn"), [(ms, t) for t in tasks],
                                                lambda _: dqn_train.evaluator_stack(reg, cfg["seed"], cfg["torque"],
-                                                                                   pose_checks),
+                                                                                   pose_checks, retry),
                                                cfg["validation_evaluations"], None)
     assert found == best["found"]
     assert evaluations == pytest.approx(best["evaluations_to_first"], abs=1e-9)
@@ -836,6 +836,10 @@ def test_a_run_can_be_judged_on_a_named_catalogue_and_keep_every_judged_checkpoi
                                                    lambda ms: dqn_train.evaluator_stack(reg, 0, False), 3, None)
         assert (v["of"], v["found"]) == (2, found)
         assert v["evaluations_to_first"] == (evaluations if found else None)
+    # and each record says the IK it was validated with, for searching it again so
+    record = json.loads((out / "validated" / "0.json").read_text())
+    assert record["ik_pose_checks"] is True
+    assert record["ik_retry_restarts"] == reg.options("evaluators", "casadi-ik", {})["retry_restarts"] > 0
     with pytest.raises(ValueError, match="validation_module_set: unknown module set .no-such-kit."):
         dqn_train.train(None, tmp_path / "other", episodes=32, progress=False, validation_module_set="no-such-kit")
 

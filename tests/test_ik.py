@@ -294,3 +294,27 @@ def test_a_compiled_function_is_found_by_its_sources_without_being_built(tmp_pat
     source.write_text("# version 2\n")
     cc._cache.clear()
     assert float(cc.compiled(build, name="twice_x", sources=(source,))(5)) == 10.0 and len(built) == 2
+
+
+def test_a_second_round_of_restarts_reaches_what_the_first_missed_and_loses_nothing(hebi11, reg, rng, fk_targets,
+                                                                                    urdf_check):
+    """FK-made targets (reachable by construction) that the task's 16 restarts miss: the second round (fresh
+    restarts, `retry_restarts`) reaches some of them, every claim true by the exported URDF's pinocchio model; a
+    target the first round reached keeps that answer."""
+    first_only = EvaluatorStack([reg.evaluator("casadi-ik", retry_restarts=0)])
+    both = EvaluatorStack([reg.evaluator("casadi-ik")])
+    missed = gained = 0
+    for _ in range(30):
+        robot = Robot(random_arrangement(hebi11, rng, n_joints=int(rng.integers(4, 8))))
+        targets, _ = fk_targets(robot, rng, 10, ())
+        task = Task(tuple(targets))
+        one, two = first_only.evaluate(robot, task), both.evaluate(robot, task)
+        verify(urdf_check(robot), task, two)
+        for r1, r2 in zip(one.targets, two.targets):
+            if r1.reached:
+                assert r2.reached and np.array_equal(r1.joint_angles, r2.joint_angles)
+            else:
+                missed += 1
+                gained += r2.reached
+    print(f"\nsecond round: {gained} of the {missed} FK-made targets the first round missed")
+    assert missed > 0 and gained > 0

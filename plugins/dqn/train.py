@@ -157,11 +157,14 @@ def validation_kits(seed: int, count: int) -> list:
     return [random_kit(rng, f"validation-kit-{i}") for i in range(count)]
 
 
-def evaluator_stack(reg, seed: int, torque: bool, pose_checks: bool = True) -> EvaluatorStack:
-    """Training's and validation's evaluators; `pose_checks` is casadi-ik's option (a checkpoint's record says which
-    its validation had: `ik_pose_checks`, absent from records older than the option, whose IK had none)."""
-    return EvaluatorStack([reg.evaluator("casadi-ik", seed=seed, pose_checks=pose_checks)]
-                          + ([reg.evaluator("torque")] if torque else []))
+def evaluator_stack(reg, seed: int, torque: bool, pose_checks: bool = True,
+                    retry_restarts: int | None = None) -> EvaluatorStack:
+    """Training's and validation's evaluators; `pose_checks` and `retry_restarts` (None: its default) are casadi-ik's
+    options. A checkpoint's record says which its validation had (`ik_pose_checks`, `ik_retry_restarts`); a record
+    older than an option lacks its key, and its IK had none (pose checks off, no second round)."""
+    ik = {"seed": seed, "pose_checks": pose_checks, **({} if retry_restarts is None else
+                                                        {"retry_restarts": retry_restarts})}
+    return EvaluatorStack([reg.evaluator("casadi-ik", **ik)] + ([reg.evaluator("torque")] if torque else []))
 
 
 def validate(heuristic, pairs, stack_factory, evaluations: int, seconds: float | None, dives: bool = False):
@@ -316,10 +319,13 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     else:
         evaluate = LocalEvaluator(reg, cfg.seed)
 
+    evaluate_retry = reg.options("evaluators", "casadi-ik", {})["retry_restarts"]  # evaluator_stack's IK, recorded
+
     def checkpoint(path, tensors_extra=None, record_extra=None):
         # the file asks for the search the checkpoints were compared under (`AsksProbe.wants_dives`)
         save_checkpoint(path, {"state_dict": net.state_dict(), **(tensors_extra or {})}, config_blob,
                         {"stats": stats, "dives": cfg.validation_dives, "ik_pose_checks": True,
+                         "ik_retry_restarts": evaluate_retry,
                          **(record_extra or {})})
 
     def save_last():
