@@ -13,8 +13,8 @@ gives the rule, and every question about "the completions of a node" is a recurs
 - `frontier(last, length, w_joints, w_mass)`: the Pareto front of (offset appended, cost added) over completions,
   from which `least_cost(..., reach_needed)` reads the least cost a completion appending enough offset must add.
 
-`Pruner(task, module_set, evaluator_names, torque_margin)` holds the necessary checks (length, base, tool, torque) and the
-lower bound on the cost of a node's cheapest completion that can pass them. A searcher that discards only nodes the
+`Pruner(task, module_set, evaluator_names, torque_margin)` holds the necessary checks (length, base, tool, torque) and
+the lower bound on the cost of a node's cheapest completion that can pass them. A searcher that discards only nodes the
 checks fail, or whose bound reaches the cost of a feasible robot already found, never loses an improvement, and the
 least bound over its open nodes is a certified lower bound on the cheapest feasible cost (relative to the
 evaluators' verdict: every arrangement cheaper than it has been evaluated infeasible or ruled out by a check).

@@ -522,16 +522,23 @@ def test_fine_tuning_the_paper_network_keeps_its_form_and_its_catalogue(tmp_path
 
 def test_warm_start_from_the_universal_network_keeps_its_inputs(tmp_path, hebi11):
     """`modsyn train --set X --init universal` with no other option: the run takes the network's input forms (its
-    reach and kinematics inputs) and its search (dives), starts from its weights, and scores catalogue X; an option
-    asking for another form is refused by name."""
+    reach and kinematics inputs), its search (dives, how targets combine) and its cost scale, starts from its
+    weights, and scores catalogue X; its first checkpoint scores as the network it starts from; an option asking for
+    another form is refused by name."""
     shipped, shipped_record = load_network(weights_path("universal"))
     out = tmp_path / "run"
     dqn_train.train(hebi11, out, episodes=64, progress=False, init="universal", episodes_per_batch=32,
-                    batch_size=32, validation_pairs=[(hebi11, TASK)], validation_evaluations=2)
+                    batch_size=32, validation_pairs=[(hebi11, TASK)], validation_evaluations=2, keep_validated=True)
     net, record = load_network(out / "last.pt")
     for form in ("kinematics", "reach", "statics"):
         assert getattr(net, form) == getattr(shipped, form) == bool(record["config"][form])
     assert record["config"]["curriculum_episodes"] == 0
+    for kept in ("combine", "cost_cap"):
+        assert record["config"][kept] == shipped_record["config"][kept] is not None
+    root = Arrangement(hebi11)
+    start = registry().heuristic("dqn", weights=str(out / "validated" / "0.pt"))
+    np.testing.assert_array_equal(start.score(root, root.children(), TASK),
+                                  registry().heuristic("dqn", weights="universal").score(root, root.children(), TASK))
     # judged under the search the network ships with, and its file asks for that search
     assert shipped_record["dives"] is True
     assert record["config"]["validation_dives"] is True and record["dives"] is True

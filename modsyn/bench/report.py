@@ -122,10 +122,10 @@ def _fmt(v, digits):
 
 def table_cells(method: str, s: dict) -> list[str]:
     t, sd = s["first_seconds_mean"], s["first_seconds_std"]
+    proven = f" ({s['proven_infeasible']} proven infeasible)" if s.get("proven_infeasible") else ""
     return [method, _fmt(t, 2), _fmt(sd, 2), _fmt(t and t / 60, 3), _fmt(sd and sd / 60, 3),
             _fmt(s["first_evaluations_mean"], 2), _fmt(s["first_cost_mean"], 3), _fmt(s["best_cost_mean"], 3),
-            f"{s['not_found']}/{s['runs']}" + (f" ({s['proven_infeasible']} proven infeasible)"
-                                               if s.get("proven_infeasible") else ""), _fmt(s["time_ratio"], 2), _fmt(s["evaluations_ratio"], 2)]
+            f"{s['not_found']}/{s['runs']}{proven}", _fmt(s["time_ratio"], 2), _fmt(s["evaluations_ratio"], 2)]
 
 
 ANYTIME_TEXT = ("`anytime.md` (and `anytime.csv`, one row per module set and method): the best cost at the "
@@ -160,10 +160,11 @@ def table_md(records: list[dict], rows: list[dict]) -> str:
                  f"search seed {', '.join(map(str, seeds))}.")
     lines += ["- Figures are means over the task sets where the method found a feasible robot, as in the paper; "
               "std is the sample standard deviation (n - 1) over the same sets; \"none found\" counts the task sets "
-              "with no feasible robot within the budget, and of those the ones proven to have none (a necessary check no robot "
-              "of the catalogue passes, before any evaluation, or every arrangement ruled out). Time is search time (from the start of `search()`; worker "
-              "start-up and an untimed warm-up of each worker are excluded); evaluations count complete robots "
-              "evaluated up to and including the first feasible one. Ratios are to best-first+dqn on this machine; "
+              "with no feasible robot within the budget, and of those the ones proven to have none (a necessary "
+              "check no robot of the catalogue passes, before any evaluation, or every arrangement ruled out). Time "
+              "is search time (from the start of `search()`; worker start-up and an untimed warm-up of each worker "
+              "are excluded); evaluations count complete robots evaluated up to and including the first feasible "
+              "one. Ratios are to best-first+dqn on this machine; "
               f"in the paper rows, to the paper's DQN. Rows marked \"{PAPER_LABEL}\" are the paper's Table 1.", ""]
     by_set: dict[str, list] = {}
     for r in rows:

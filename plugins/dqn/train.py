@@ -237,6 +237,9 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         init_net, init_record = load_network(_resolve(cfg.init))
         if "validation_dives" not in overrides:  # fine-tuning is judged under the search the network ships with
             cfg.validation_dives = init_record.get("dives", False) is True
+        for kept in ("combine", "cost_cap"):  # ... and keeps how it combines targets and scales costs, unless asked
+            if kept not in overrides and kept in init_record.get("config", {}):
+                setattr(cfg, kept, init_record["config"][kept])
         if init_net.architecture == "one-hot":
             # the paper's network of one catalogue: fine-tuned on it alone, reading obstacles by exact overlap (a
             # `centres` network is widened first, so it starts from the scores it had)
