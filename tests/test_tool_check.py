@@ -57,7 +57,7 @@ def admissible_poses(target, task, rng, n):
         if target.full_pose:
             w = rng.normal(size=3)
             w *= (task.eps_r if edge else task.eps_r * rng.uniform()) / np.linalg.norm(w)
-            R = Robot_exp(w) @ target.orientation
+            R = rodrigues(w) @ target.orientation
         else:
             R0 = rotation_about(target.axis)
             phi = theta if edge else theta * math.sqrt(rng.uniform())
@@ -65,7 +65,7 @@ def admissible_poses(target, task, rng, n):
             tilt = R0 @ np.array([math.cos(a), math.sin(a), 0.0]) * phi
             s = rng.uniform(0, 2 * math.pi)
             spin = np.array([[math.cos(s), -math.sin(s), 0], [math.sin(s), math.cos(s), 0], [0, 0, 1]])
-            R = Robot_exp(tilt) @ R0 @ spin
+            R = rodrigues(tilt) @ R0 @ spin
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, target.position + u
         # the sample really is admissible, by the task's own rule (with a hair of slack for the edge)
@@ -76,7 +76,7 @@ def admissible_poses(target, task, rng, n):
     return out
 
 
-def Robot_exp(w):
+def rodrigues(w):
     """Rodrigues' formula, written here so that the sampler does not share the proof's exponential map."""
     w = np.asarray(w, dtype=float)
     a = np.linalg.norm(w)
@@ -110,13 +110,16 @@ def box_tool():
     return Module.from_dict(d)
 
 
+def cube_on_the_tool(side: float):
+    """hebi-11's tool, a target, and a cube of `side` centred on the tool's shape at the target's own pose."""
+    target = Target(np.array([0.5, 0.1, 0.3]), np.array([0.3, -0.2, 1.0]))
+    centre = target.position - 0.025 * target.axis
+    return hebi_tool(), target, Task((target,), boxes=(Box(tuple(centre), (side, side, side)),))
+
+
 # -- the proof against sampled poses ------------------------------------------------------------------------------
 def test_a_tool_buried_in_a_box_is_proven_blocked_and_every_sampled_pose_collides():
-    tool = hebi_tool()
-    target = Target(np.array([0.5, 0.1, 0.3]), np.array([0.3, -0.2, 1.0]))
-    # the box around the tool's shape at the target, 6 cm on a side: deeper than the tolerances can move it
-    centre = target.position - 0.025 * target.axis
-    task = Task((target,), boxes=(Box(tuple(centre), (0.06, 0.06, 0.06)),))
+    tool, target, task = cube_on_the_tool(0.06)  # deeper than the tolerances can move the tool
     proof = blocking(tool, target, task)
     assert proof is not None and proof.obstacles == (0,)
     assert "target 0" in proof.message() and "obstacle 0 (box" in proof.message()
@@ -137,11 +140,8 @@ def test_a_tool_that_can_dodge_within_the_tolerances_is_not_proven_blocked():
 
 
 def test_a_proof_out_of_budget_is_no_proof():
-    tool = hebi_tool()
-    target = Target(np.array([0.5, 0.1, 0.3]), np.array([0.3, -0.2, 1.0]))
-    centre = target.position - 0.025 * target.axis
     # a 1.5 cm cube on the tool's axis: blocked (the tolerances move that point by at most 1.35 cm), in a few cells
-    task = Task((target,), boxes=(Box(tuple(centre), (0.015, 0.015, 0.015)),))
+    tool, target, task = cube_on_the_tool(0.015)
     proof = blocking(tool, target, task)
     assert proof is not None and proof.cells > 1
     assert blocking(tool, target, task, max_cells=proof.cells - 1) is None
