@@ -537,12 +537,14 @@ def train(set_name, init, heuristic, episodes, minutes, resume, ray_address, see
 @click.option("--ray", "ray_address", metavar="ADDRESS",
               help="run on a Ray cluster (ray.init(address=...)); `local` starts one here with --workers CPUs")
 @click.option("--seed", type=int, default=0, show_default=True, help="search seed of every run")
+@click.option("--option", "options", multiple=True,
+              help="evaluator option NAME=VALUE for every run (e.g. retry_restarts=0), repeatable")
 @click.option("--progress/--no-progress", default=True, show_default=True, help="progress bar on stderr")
 @click.option("--out", type=click.Path(file_okay=False), required=True,
               help="benchmark directory: runs/, runs.csv, table.md, plots; re-run to resume")
 @friendly
 def bench(set_names, methods, sets_dir, generate, n_targets, budget, max_evaluations, stop_at_first, workers, ray_address, seed,
-          progress, out):
+          options, progress, out):
     """The paper's comparison benchmark (Table 1): every method on every task set with the same budget."""
     from .bench import generate_sets, run_benchmark, task_files_in
     from .search import Budget
@@ -554,8 +556,8 @@ def bench(set_names, methods, sets_dir, generate, n_targets, budget, max_evaluat
     if budget is None and max_evaluations is None:
         budget = 300.0
     summary = run_benchmark(out, task_files, set_names, methods, Budget(budget, max_evaluations, stop_at_first), seed,
-                            workers,
-                            ray_address, progress, log=lambda m: click.echo(m, err=True))
+                            workers, ray_address, progress, log=lambda m: click.echo(m, err=True),
+                            evaluator_options=_parse_options(options, "evaluator"))
     click.echo(f"{summary.total} runs: {summary.ran} run now, {summary.skipped} already done"
                + (f", {len(summary.failures)} failed" if summary.failures else "")
                + f" -> {Path(out) / 'table.md'}")

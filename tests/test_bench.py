@@ -503,3 +503,42 @@ def test_scaling_summary_is_recomputed_from_the_runs(tmp_path):
             assert len(Task.load(task).targets) == int(r["targets"])
     assert (out / "scaling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "## best-first+dqn" in (out / "scaling.md").read_text()
+
+
+def test_evaluator_options_reach_every_run_and_a_directory_keeps_one_setting(tmp_path):
+    """`--option NAME=VALUE` goes to every run's evaluators that declare it (each run is what `search()` with those
+    evaluator options makes, not what it makes without them), is recorded and stated in the table, and a directory
+    run with other options, or an option no evaluator has, is refused by name."""
+    from modsyn.search import Budget, search
+
+    def history(events):
+        return [(e["evaluations"], e["cost"], e["arrangement"]) for e in events]
+
+    out = tmp_path / "two-restarts"
+    given = ("--option", "restarts=2", "--option", "retry_restarts=0")
+    r = invoke("bench", "--set", "hebi-11", "--methods", "best-first+dqn", "--generate", 3, 2, "--max-evaluations", 12,
+               *given, "--workers", 1, "--no-progress", "--out", out)
+    assert r.exit_code == 0, r.output
+    reg = registry()
+    ms = reg.module_set("hebi-11")
+    differs = 0
+    for f in run_files(out):
+        rec = json.loads(f.read_text())
+        assert rec["evaluator_options"] == {"restarts": "2", "retry_restarts": "0"}
+        task = Task.load(out / "tasks" / f"{rec['task']}.json")
+        runs = {}
+        for name, opts in (("given", {"restarts": 2, "retry_restarts": 0}), ("default", {})):
+            result = search(task, ms, reg.searcher("best-first"), EvaluatorStack([reg.evaluator("casadi-ik", **opts)]),
+                            reg.heuristic("dqn"), Budget(evaluations=12))
+            runs[name] = history(e.to_dict() for e in result.history)
+        assert history(rec["history"]) == runs["given"]
+        differs += runs["given"] != runs["default"]
+    assert differs > 0
+    assert "evaluator options restarts=2, retry_restarts=0" in (out / "table.md").read_text()
+    again = invoke("bench", "--set", "hebi-11", "--methods", "best-first+dqn", "--generate", 3, 2,
+                   "--max-evaluations", 12, "--workers", 1, "--no-progress", "--out", out)
+    assert again.exit_code == 2 and "evaluator options" in again.output and "Traceback" not in again.output
+    for bad, said in (("no_such_option=1", "--option no_such_option"), ("retry_restarts=-1", "retry_restarts")):
+        r = invoke("bench", "--set", "hebi-11", "--methods", "genetic", "--generate", 3, 2, "--max-evaluations", 12,
+                   "--option", bad, "--no-progress", "--out", tmp_path / "bad")
+        assert r.exit_code == 2 and said in r.output and "Traceback" not in r.output, r.output

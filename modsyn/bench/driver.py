@@ -31,9 +31,10 @@ def _label(spec: dict) -> str:
 def run_benchmark(out: str | Path, task_files: Sequence[str | Path], set_names: Sequence[str] = (),
                   methods: Sequence[str] = (), budget: Budget | None = None, seed: int = 0,
                   workers: int | None = None, ray_address: str | None = None, progress: bool = True,
-                  registry=None, log=None) -> BenchSummary:
+                  registry=None, log=None, evaluator_options: dict | None = None) -> BenchSummary:
     """Run what is not yet in OUT, then rebuild the report. `workers` processes (default: one per core) or Ray.
-    `log(message)` gets the notes and warnings, one line each (default: stderr)."""
+    `log(message)` gets the notes and warnings, one line each (default: stderr). `evaluator_options` (name: text)
+    go to every run's evaluators that declare them, as `modsyn search --option` does."""
     from tqdm import tqdm
     if registry is None:
         from ..registry import registry as get_registry
@@ -48,7 +49,7 @@ def run_benchmark(out: str | Path, task_files: Sequence[str | Path], set_names: 
     if ray_address and workers is not None and ray_address != "local":
         raise BenchError("--workers sizes the local process pool or a `--ray local` cluster; a Ray cluster at an "
                          "address has its own CPUs")
-    specs, notes = plan(registry, task_files, set_names, methods, budget, seed)
+    specs, notes = plan(registry, task_files, set_names, methods, budget, seed, evaluator_options or {})
     if not specs:
         raise BenchError("nothing to run: no method is available for the chosen module sets")
     done, todo, bad = split_done(out, specs)

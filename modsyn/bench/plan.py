@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from ..interfaces import CatalogueSpecific, OptionError
+from ..interfaces import CatalogueSpecific, OptionError, options_of
 from ..search import Budget
 
 BASELINE = "best-first+dqn"
@@ -190,9 +190,20 @@ def _load_task_dict(path: Path) -> dict:
 
 
 def plan(reg, task_files: Sequence[Path], set_names: Sequence[str], methods: Sequence[str], budget: Budget,
-         seed: int) -> tuple[list[dict], list[str]]:
+         seed: int, evaluator_options: dict | None = None) -> tuple[list[dict], list[str]]:
     """Every run as a plain dict (it crosses process and Ray boundaries), task-major so that a benchmark stopped
-    part-way has every method on the same first task sets."""
+    part-way has every method on the same first task sets. `evaluator_options` (name: text) must each be an option
+    of some installed evaluator, and parse by its table."""
+    evaluator_options = dict(evaluator_options or {})
+    for key, text in evaluator_options.items():
+        owners = [n for n in reg.names("evaluators") if key in options_of(reg.get_class("evaluators", n))]
+        if not owners:
+            raise BenchError(f"--option {key}: no installed evaluator has such an option")
+        for n in owners:
+            try:
+                reg.options("evaluators", n, {key: text}, text=True)
+            except ValueError as e:
+                raise BenchError(f"--option {key}={text}: {e}") from None
     tasks = []
     seen: dict[str, Path] = {}
     for f in task_files:
@@ -218,5 +229,6 @@ def plan(reg, task_files: Sequence[Path], set_names: Sequence[str], methods: Seq
                               **({"heuristic_options": dict(m.heuristic_options)} if m.heuristic_options else {}),
                               **({"searcher_options": dict(m.searcher_options)} if m.searcher_options else {}),
                               "task": f.stem, "task_file": str(f), "task_dict": d, "task_sha256": digest,
-                              "budget": budget_dict(budget), "seed": int(seed)})
+                              "budget": budget_dict(budget), "seed": int(seed),
+                              **({"evaluator_options": evaluator_options} if evaluator_options else {})})
     return specs, notes

@@ -156,8 +156,11 @@ def table_md(records: list[dict], rows: list[dict]) -> str:
         gpu_text = "no GPU" if gpu == "none" else "a GPU present but unused (modsyn runs the DQN on the CPU)"
         lines.append(f"- Machine: {host}, {cpus} cores, {gpu_text}; processor {proc} "
                      f"(`platform.processor()`: {raw!r}).")
+    options = sorted({json.dumps(r.get("evaluator_options", {}), sort_keys=True) for r in records})
+    given = "; ".join(", ".join(f"{k}={v}" for k, v in json.loads(o).items()) for o in options if o != "{}")
     lines.append(f"- Runs: {', '.join(executors)}, one run per process at a time, one thread each (torch, BLAS); "
-                 f"search seed {', '.join(map(str, seeds))}.")
+                 f"search seed {', '.join(map(str, seeds))}"
+                 + (f"; evaluator options {given}" if given else "") + ".")
     lines += ["- Figures are means over the task sets where the method found a feasible robot, as in the paper; "
               "std is the sample standard deviation (n - 1) over the same sets; \"none found\" counts the task sets "
               "with no feasible robot within the budget, and of those the ones proven to have none (a necessary "

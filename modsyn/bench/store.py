@@ -172,14 +172,18 @@ def load_runs(out: str | Path, warn: Warn | None = warn_stderr) -> list[dict]:
 
 def split_done(out: Path, specs: list[dict]) -> tuple[list[dict], list[dict], dict[Path, str]]:
     """Split the planned runs into those already on disk and those to do, and name the bad run files (a planned
-    run whose file is bad is to do); refuse to mix budgets or seeds in one directory, since the report averages over
-    everything in it."""
+    run whose file is bad is to do); refuse to mix budgets, seeds or evaluator options in one directory, since the
+    report averages over everything in it."""
     existing, bad = read_runs(out)
     budget, seed = specs[0]["budget"], specs[0]["seed"]
+    options = specs[0].get("evaluator_options", {})
     for r in existing:
         if r["budget"] != budget or r["seed"] != seed:
             raise BenchError(f"{run_path(out, r)} is a run with budget {r['budget']} and seed {r['seed']}, not "
                              f"{budget} and seed {seed}; use another --out or the same arguments")
+        if r.get("evaluator_options", {}) != options:
+            raise BenchError(f"{run_path(out, r)} is a run with evaluator options {r.get('evaluator_options', {})}, "
+                             f"not {options}; use another --out or the same --option")
     by_path = {run_path(out, r): r for r in existing}
     done, todo = [], []
     for s in specs:
