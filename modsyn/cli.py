@@ -274,17 +274,15 @@ def tasks_whitman2020(seed, count, set_name, goals, max_cubes, outdir):
 def _evaluator_stack(reg, names, module_set, options=(), task=None):
     from .evaluation import EvaluatorStack, default_evaluators
     names = list(names) or default_evaluators(module_set, task)
-    from .interfaces import options_of
     opts = _parse_options(options, "evaluator")
     stack, used = [], set()
     for n in names:
         try:
-            declared = options_of(reg.get_class("evaluators", n))
+            mine = reg.declared("evaluators", n, opts)
         except LookupError as e:
             if n in module_set.checks:  # the catalogue's data asked for it
                 raise UsageFailure(f"module set {module_set.name}: checks: {e}") from None
             raise
-        mine = {k: v for k, v in opts.items() if k in declared}
         used |= set(mine)
         stack.append(reg.create("evaluators", n, **reg.options("evaluators", n, mine, text=True)))
     unused = set(opts) - used

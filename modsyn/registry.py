@@ -264,6 +264,12 @@ class Registry:
         command line and are parsed by each option's type. Unknown options are refused by name."""
         return resolve_options(self.get_class(group, name), given, text, what=f"{GROUPS[group]} {name}")
 
+    def declared(self, group: str, name: str, given: dict) -> dict:
+        """The part of `given` (options for a whole stack) that this plugin declares: each evaluator of a stack takes
+        its own from one set of `--option`s."""
+        table = options_of(self.get_class(group, name))
+        return {k: v for k, v in given.items() if k in table}
+
     def create(self, group: str, name: str, **options):
         cls = self.get_class(group, name)
         return cls(registry=self, **self.options(group, name, options))

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from ..interfaces import CatalogueSpecific, OptionError, options_of
+from ..interfaces import CatalogueSpecific, OptionError
 from ..search import Budget
 
 BASELINE = "best-first+dqn"
@@ -196,7 +196,7 @@ def plan(reg, task_files: Sequence[Path], set_names: Sequence[str], methods: Seq
     of some installed evaluator, and parse by its table."""
     evaluator_options = dict(evaluator_options or {})
     for key, text in evaluator_options.items():
-        owners = [n for n in reg.names("evaluators") if key in options_of(reg.get_class("evaluators", n))]
+        owners = [n for n in reg.names("evaluators") if reg.declared("evaluators", n, {key: text})]
         if not owners:
             raise BenchError(f"--option {key}: no installed evaluator has such an option")
         for n in owners:

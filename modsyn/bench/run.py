@@ -84,7 +84,6 @@ def run_one(spec: dict) -> dict:
     """Search one task with one method; returns the run record (the driver writes it)."""
     from .. import __version__
     from ..evaluation import EvaluatorStack, default_evaluators
-    from ..interfaces import options_of
     from ..registry import registry
     from ..search import search
     from ..task import Task
@@ -92,10 +91,10 @@ def run_one(spec: dict) -> dict:
     reg = registry()
     ms = reg.module_set(spec["set"])
     task = Task.from_dict(spec["task_dict"])
-    given = spec.get("evaluator_options", {})
-    stack = EvaluatorStack([reg.create("evaluators", n, **reg.options(
-        "evaluators", n, {k: v for k, v in given.items() if k in options_of(reg.get_class("evaluators", n))},
-        text=True)) for n in default_evaluators(ms, task)])
+    given = spec.get("evaluator_options", {})  # `--option`s, as text: each evaluator takes those it declares
+    stack = EvaluatorStack([
+        reg.create("evaluators", n, **reg.options("evaluators", n, reg.declared("evaluators", n, given), text=True))
+        for n in default_evaluators(ms, task)])
     heuristic = None
     if spec["heuristic"]:
         # kept per process: a learned heuristic loads its network once, not once per run
