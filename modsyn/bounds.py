@@ -30,10 +30,8 @@ import numpy as np
 
 from .arrangement import Arrangement
 from .chain import Chain, within_torque_limits
-from .robot import coal_shape
-from .tool_check import Allowance, Blocked, blocking
-
-TOOL_QUERIES = 100_000  # distance queries the tool check may spend per end-effector over a task's targets (~1 s)
+from .robot import coal_shape, coal_transform
+from .tool_check import Blocked, first_blocked
 
 GRAVITY = 9.81  # pinocchio's default, which the torque evaluator uses
 CHECKS = ("length", "base", "tool", "torque")
@@ -239,10 +237,7 @@ class Pruner:
         self.torque_margin = float(torque_margin)
         self.obstacles = []
         for o in task.obstacles:
-            tf = coal.Transform3s()
-            tf.setRotation(np.array(o.placement[:3, :3]))
-            tf.setTranslation(np.array(o.placement[:3, 3]))
-            self.obstacles.append((o.coal(), tf))
+            self.obstacles.append((o.coal(), coal_transform(o.placement)))
         self.shapes = [[(coal_shape(s), s.origin.matrix) for s in m.shapes] for m in ms.modules]
         # (closed segments' length, open segment's pose, no joint yet) of children not yet expanded: expanding one
         # then needs no chain of its own; dropped when it is expanded
@@ -277,10 +272,7 @@ class Pruner:
 
     def _shape_collides(self, shape, pose) -> bool:
         """Whether `shape` at `pose` (4x4, in the base frame) touches an obstacle."""
-        pose = self.base @ pose
-        tf = coal.Transform3s()
-        tf.setRotation(np.array(pose[:3, :3]))
-        tf.setTranslation(np.array(pose[:3, 3]))
+        tf = coal_transform(self.base @ pose)
         return any(coal.collide(shape, tf, box, btf, coal.CollisionRequest(), coal.CollisionResult())
                    for box, btf in self.obstacles)
 
@@ -294,9 +286,7 @@ class Pruner:
     def tool_blocked(self, j: int) -> Blocked | None:
         """The first target end-effector j is proven unable to reach (module_set index j), or None."""
         if j not in self._blocked:
-            tool, allowance = self.ms.modules[j], Allowance(TOOL_QUERIES)
-            self._blocked[j] = next((b for i, t in enumerate(self.task.targets)
-                                     if (b := blocking(tool, t, self.task, i, allowance=allowance)) is not None), None)
+            self._blocked[j] = first_blocked(self.ms.modules[j], self.task)
         return self._blocked[j]
 
     def unreachable(self) -> list[Blocked] | None:

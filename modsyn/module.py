@@ -200,6 +200,17 @@ class Shape:
         return self.__dict__.get("_centre", np.eye(4)).copy()
 
     @property
+    def half_extents(self) -> np.ndarray:
+        """Half the sizes of the shape's own box (in its frame: a cylinder's and a capsule's axis is z); a mesh's,
+        of its bounding box around `centre`."""
+        d = np.asarray(self.dims, dtype=float)
+        if self.type in ("box", "mesh"):
+            return d / 2
+        if self.type == "sphere":
+            return np.full(3, d[0])
+        return np.array([d[0], d[0], d[1] / 2 + (d[0] if self.type == "capsule" else 0.0)])
+
+    @property
     def bounding_box(self) -> "Shape":
         """This shape where only a size is needed: a mesh becomes the box around it (same parent frame), others
         stay as they are."""

@@ -25,6 +25,14 @@ def _se3(T: np.ndarray) -> pin.SE3:
     return pin.SE3(np.array(T[:3, :3]), np.array(T[:3, 3]))
 
 
+def coal_transform(T: np.ndarray) -> coal.Transform3s:
+    """A 4x4 pose as coal's transform."""
+    tf = coal.Transform3s()
+    tf.setRotation(np.array(T[:3, :3]))
+    tf.setTranslation(np.array(T[:3, 3]))
+    return tf
+
+
 def coal_shape(shape):
     t, d = shape.type, shape.dims
     if t == "box":

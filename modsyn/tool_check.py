@@ -30,6 +30,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .robot import coal_shape, coal_transform
 from .rotations import rotation_about
 
 CONVEX = ("box", "sphere", "cylinder", "capsule")
@@ -37,6 +38,7 @@ DEPTH_TOL = 1e-6   # coal's EPA returns depths to about this: a margin in favour
 SLACK = 1e-9       # the tolerances are widened by this, so that rounding never proves a reachable target blocked
 MAX_CELLS = 4000   # per (end-effector, target); the blocked targets of the benchmark's tasks take 19-103
 MAX_QUERIES = 20_000  # coal distance queries per (end-effector, target): about 0.2 s
+TOOL_QUERIES = 100_000  # per end-effector over a task's targets (`first_blocked`, the Pruner's): about 1 s
 
 
 class Allowance:
@@ -67,38 +69,21 @@ def _describe(k: int, o) -> str:
     return f"obstacle {k} ({o.kind} at [{centre}])"
 
 
-def _tf(T: np.ndarray) -> coal.Transform3s:
-    tf = coal.Transform3s()
-    tf.setRotation(np.array(T[:3, :3]))
-    tf.setTranslation(np.array(T[:3, 3]))
-    return tf
-
-
 class _Tool:
     """An end-effector's convex shapes in its tip frame, each with its radius max |x| about the tip."""
 
     def __init__(self, tool):
-        from .robot import coal_shape
+        self.name = tool.name
         to_tip = np.linalg.inv(tool.transform.matrix)
         self.items = []  # (coal shape, pose in the tip frame, radius about the tip)
         for s in tool.shapes:
             if s.type not in CONVEX:
                 continue
             P = to_tip @ s.origin.matrix
-            self.items.append((coal_shape(s), P, float(np.linalg.norm(P[:3, 3]) + np.linalg.norm(_half(s)))))
+            self.items.append((coal_shape(s), P, float(np.linalg.norm(P[:3, 3]) + np.linalg.norm(s.half_extents))))
         self.radius = max((r for _, _, r in self.items), default=0.0)
         # spin about the tool axis changes nothing when every shape is a solid of revolution about it
         self.symmetric = all(_about_axis(shape, P) for shape, P, _ in self.items)
-
-
-def _half(shape) -> np.ndarray:
-    """Half the extents of a convex primitive's bounding box, in its own frame."""
-    d = np.asarray(shape.dims, dtype=float)
-    if shape.type == "box":
-        return d / 2
-    if shape.type == "sphere":
-        return np.full(3, d[0])
-    return np.array([d[0], d[0], d[1] / 2 + (d[0] if shape.type == "capsule" else 0.0)])
 
 
 def _about_axis(shape, P) -> bool:
@@ -115,9 +100,18 @@ def blocking(tool, target, task, target_index: int = 0, max_cells: int = MAX_CEL
     """A proof that `tool` (an end-effector Module) overlaps an obstacle at every pose reaching `target` within the
     task's tolerances, or None when there is a collision-free such pose or no proof within `max_cells` cells and
     MAX_QUERIES queries (and what is left of `allowance`, which the queries spend)."""
-    allowance = allowance or Allowance(MAX_QUERIES)
+    return _blocking(_Tool(tool), target, task, target_index, max_cells, allowance or Allowance(MAX_QUERIES))
+
+
+def first_blocked(tool, task, queries: int = TOOL_QUERIES) -> Blocked | None:
+    """The first target of `task` that `tool` is proven unable to reach, its proofs spending `queries` at most."""
+    shapes, allowance = _Tool(tool), Allowance(queries)
+    return next((b for i, t in enumerate(task.targets)
+                 if (b := _blocking(shapes, t, task, i, MAX_CELLS, allowance)) is not None), None)
+
+
+def _blocking(shapes: _Tool, target, task, target_index, max_cells, allowance) -> Blocked | None:
     queries = min(MAX_QUERIES, allowance.left)
-    shapes = _Tool(tool)
     if not shapes.items or not task.obstacles:
         return None
     eps_p = task.eps_p + SLACK
@@ -126,7 +120,7 @@ def blocking(tool, target, task, target_index: int = 0, max_cells: int = MAX_CEL
     for k, o in enumerate(task.obstacles):
         # a bounding-ball test first: most obstacles are nowhere near most targets
         if np.linalg.norm(o.center - p0) - np.linalg.norm(o.size) / 2 <= shapes.radius + eps_p:
-            obstacles.append((k, o.coal(), _tf(o.placement)))
+            obstacles.append((k, o.coal(), coal_transform(o.placement)))
     if not obstacles:
         return None
     if target.full_pose:
@@ -159,7 +153,7 @@ def blocking(tool, target, task, target_index: int = 0, max_cells: int = MAX_CEL
         proved, free = None, True
         for shape, P, radius in shapes.items:
             delta = h_u + h_rot * radius
-            tf = _tf(T @ P)
+            tf = coal_transform(T @ P)
             for k, obs, otf in obstacles:
                 queries -= 1
                 allowance.left -= 1
@@ -184,7 +178,7 @@ def blocking(tool, target, task, target_index: int = 0, max_cells: int = MAX_CEL
             h2[i] = h[i] / 2
             c2[i] = c[i] + sign * h2[i]
             stack.append((c2, h2))
-    return Blocked(tool.name, target_index, tuple(sorted(used)),
+    return Blocked(shapes.name, target_index, tuple(sorted(used)),
                    tuple(_describe(k, task.obstacles[k]) for k in sorted(used)), cells)
 
 
@@ -196,13 +190,3 @@ def _least_norm(c: np.ndarray, h: np.ndarray) -> float:
 def _spin(s: float) -> np.ndarray:
     cs, sn = math.cos(s), math.sin(s)
     return np.array([[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]])
-
-
-def blocked_targets(tool, task, max_cells: int = MAX_CELLS, allowance: Allowance | None = None) -> list[Blocked]:
-    """Every target of `task` that `tool` is proven unable to reach (within the budgets)."""
-    out = []
-    for i, t in enumerate(task.targets):
-        b = blocking(tool, t, task, i, max_cells, allowance)
-        if b is not None:
-            out.append(b)
-    return out

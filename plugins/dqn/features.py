@@ -29,14 +29,7 @@ def _shape_half_extents(module) -> np.ndarray:
         s = s.bounding_box  # a mesh by the box around it
         R = s.origin.matrix[:3, :3]
         c = np.asarray(s.origin.xyz)
-        if s.type == "box":
-            half = np.asarray(s.dims) / 2
-        elif s.type == "sphere":
-            half = np.full(3, s.dims[0])
-        else:  # cylinder, capsule: along z
-            r, length = s.dims
-            half = np.array([r, r, length / 2 + (r if s.type == "capsule" else 0.0)])
-        ext = np.abs(R) @ half
+        ext = np.abs(R) @ s.half_extents
         lo, hi = np.minimum(lo, c - ext), np.maximum(hi, c + ext)
     if not module.shapes:
         return np.zeros(3)
