@@ -466,6 +466,40 @@ def test_training_for_one_catalogue_beats_the_untrained_network(tmp_path):
     assert best["found"] > untrained["found"], summary["validations"]
     net, record = load_network(tmp_path / "run" / "best.pt")  # the kept checkpoint is the one validation chose
     assert record["stats"]["best_validation"]["episodes"] == best["episodes"]
+    kept = None
+    for v in summary["validations"]:  # ... by the rule, from each validation's per-set results
+        done = [e for e in v["per_set"] if e is not None]
+        assert len(v["per_set"]) == v["of"] == 6 and len(done) == v["found"]
+        assert v["evaluations_to_first"] == (pytest.approx(np.mean(done)) if done else None)
+        kept = v if dqn_train.replaces(v, kept, 0.2) else kept
+    assert kept["episodes"] == best["episodes"]
+
+
+def test_a_checkpoint_replaces_the_kept_one_only_on_evidence():
+    """A validated checkpoint replaces the kept one when it is better on the whole and on enough of the sets where
+    the two differ (one-sided sign test); a lead carried by one or two sets is not enough."""
+    assert dqn_train.sign_test(3, 0) == 1 / 8
+    assert dqn_train.sign_test(4, 1) == (5 + 1) / 32
+    assert dqn_train.sign_test(0, 0) == 1.0
+
+    def rec(per_set):
+        done = [e for e in per_set if e is not None]
+        return {"found": len(done), "evaluations_to_first": float(np.mean(done)) if done else None,
+                "per_set": per_set}
+    start = rec([1] * 11 + [2])
+    assert not dqn_train.replaces(rec([1] * 12), start, 0.2)  # 1.00 against 1.08: one set, by one evaluation
+    assert dqn_train.replaces(rec([1] * 12), start, 1.0)  # alpha 1: the averages alone
+    assert not dqn_train.replaces(rec([1] * 10 + [None, 2]), rec([1] * 10 + [9, 2]), 0.2)  # one more set solved
+    lead = rec([1] * 8 + [2, 3, 3, 2])
+    assert dqn_train.replaces(rec([1] * 12), lead, 0.2)  # better on four sets, worse on none: p = 1/16
+    assert not dqn_train.replaces(rec([1] * 12), lead, 0.05)
+    assert not dqn_train.replaces(rec([2] * 3 + [1] * 9), rec([1] * 11 + [20]), 0.2)  # one set carries it
+    assert not dqn_train.replaces(rec([1] * 12), rec([1] * 12), 1.0)  # equal: the earlier one stays
+    assert dqn_train.replaces(rec([1] * 6), None, 0.2)
+    old = {"found": 12, "evaluations_to_first": 1.08}  # a record from before per-set results: the averages alone
+    assert dqn_train.replaces(rec([1] * 12), old, 0.2)
+    with pytest.raises(ValueError, match="selection_alpha"):
+        dqn_train.train("hebi-11", "unused", episodes=1, progress=False, selection_alpha=0.0)
 
 
 def test_the_widened_paper_network_scores_protocol_tasks_as_before_and_sees_a_thin_board(hebi11):

@@ -2,13 +2,14 @@
 
 Each iteration: draw `kits_per_batch` catalogues (fresh random kits from `modsyn.synthetic.random_kit`, or the one
 catalogue `module_set` names) and a batch of episodes over them (a random target and scene each: protocol voxels,
-random boxes, or a workcell of `modsyn.workcell` with one of its targets), build one arrangement per episode by Boltzmann exploration over the masked Q-values, evaluate all
-finished robots in one batched IK call (locally, or as Ray tasks with `ray`), store the episodes, add hindsight (HER)
-and FK-augmented copies whose targets the robot provably reaches, then take double-DQN gradient steps on transitions
-sampled from the replay buffer. Every so often the whole graph search (best-first + this network) runs on fixed
-validation tasks; its score picks the checkpoint kept (`best.pt`). `init` starts from a trained network (warm start):
-a universal one, or the paper's one-hot network of the catalogue being trained, which keeps its form and is widened
-to the exact-overlap obstacle input first (`network.widen_to_overlap`: it starts from the scores it had).
+random boxes, or a workcell of `modsyn.workcell` with one of its targets), build one arrangement per episode by
+Boltzmann exploration over the masked Q-values, evaluate all finished robots in one batched IK call (locally, or as
+Ray tasks with `ray`), store the episodes, add hindsight (HER) and FK-augmented copies whose targets the robot
+provably reaches, then take double-DQN gradient steps on transitions sampled from the replay buffer. Every so often
+the whole graph search (best-first + this network) runs on fixed validation tasks; a checkpoint is kept (`best.pt`)
+when its per-set results beat the kept one's on evidence (`replaces`). `init` starts from a trained network (warm
+start): a universal one, or the paper's one-hot network of the catalogue being trained, which keeps its form and is
+widened to the exact-overlap obstacle input first (`network.widen_to_overlap`: it starts from the scores it had).
 
 Rewards (eq. 7-8), gamma = 1: adding module m gives -scale * (w_J N_J(m) + w_M M(m)); the end-effector adds
 reach(A', T) in {0, 1}. The curriculum `scale` and the number of obstacles grow from 0 to full over the first
@@ -98,6 +99,8 @@ class Config:
     validation_module_set: str | None = None  # validate on this catalogue (a name or a file; default: the trained
                                       # catalogue, or random kits): a kit of the kind the network must be good on
     keep_validated: bool = False      # keep every validated checkpoint (validated/EPISODES.pt), to judge them later
+    selection_alpha: float = 0.2      # a checkpoint replaces the kept one only on evidence: a sign test over the
+                                      # validation sets at this level (`replaces`; 1: the averages alone)
     combine: str = "sum"              # how validation's search combines the targets' Q-values (heuristic option
                                       # `combine`); the network's file keeps it as its search default
     validate_every: int = 10_000      # episodes
@@ -167,19 +170,57 @@ def evaluator_stack(reg, seed: int, torque: bool, pose_checks: bool = True,
     return EvaluatorStack([reg.evaluator("casadi-ik", **ik)] + ([reg.evaluator("torque")] if torque else []))
 
 
-def validate(heuristic, pairs, stack_factory, evaluations: int, seconds: float | None, dives: bool = False):
-    """The graph search on (catalogue, task) pairs: (sets solved, mean evaluations to first, mean seconds). Algorithm
+def validation_runs(heuristic, pairs, stack_factory, evaluations: int, seconds: float | None,
+                    dives: bool = False) -> list[tuple[int, float] | None]:
+    """The graph search on each (catalogue, task) pair: (evaluations, seconds) to its first robot, or None. Algorithm
     1, or with `dives` best-first with dives, whatever a network's file asks for later: checkpoints are compared
     under one search."""
-    found, evals, secs = 0, [], []
+    runs = []
     for ms, task in pairs:
         res = search(task, ms, registry().searcher("best-first", probe=False, dives=dives), stack_factory(ms),
                      heuristic, Budget(seconds, evaluations))
-        if res.first_feasible:
-            found += 1
-            evals.append(res.first_feasible.evaluations)
-            secs.append(res.first_feasible.seconds)
-    return found, (float(np.mean(evals)) if evals else math.inf), (float(np.mean(secs)) if secs else math.inf)
+        first = res.first_feasible
+        runs.append((first.evaluations, first.seconds) if first else None)
+    return runs
+
+
+def summarise(runs) -> tuple[int, float, float]:
+    """`validation_runs` summed up: (sets solved, mean evaluations to first, mean seconds; inf if none solved)."""
+    done = [r for r in runs if r]
+    return (len(done), float(np.mean([e for e, _ in done])) if done else math.inf,
+            float(np.mean([s for _, s in done])) if done else math.inf)
+
+
+def validate(heuristic, pairs, stack_factory, evaluations: int, seconds: float | None, dives: bool = False):
+    """The graph search on (catalogue, task) pairs, summed up (`summarise`)."""
+    return summarise(validation_runs(heuristic, pairs, stack_factory, evaluations, seconds, dives))
+
+
+def sign_test(wins: int, losses: int) -> float:
+    """One-sided sign test: the chance of at least `wins` heads in `wins + losses` tosses of a fair coin."""
+    n = wins + losses
+    return sum(math.comb(n, k) for k in range(wins, n + 1)) / 2 ** n
+
+
+def replaces(candidate: dict, kept: dict | None, alpha: float) -> bool:
+    """Whether a validated checkpoint replaces the kept one: it solves more sets, or as many in fewer evaluations on
+    average, and it is better on more of the sets where the two differ than a fair coin would make it (one-sided sign
+    test at `alpha`; a set not solved is worse than any solved). The averages of a few sets swing with one set: a
+    fine-tune whose checkpoints beat its start by one evaluation on one set kept a checkpoint that needs 1.3-5x the
+    start's evaluations on the benchmark (docs/any-kit.md, "Warm start"). Records older than per-set results are
+    judged by the averages alone."""
+    if kept is None:
+        return True
+
+    def score(r):
+        return (r["found"], -(r["evaluations_to_first"] or 0.0))
+    if score(candidate) <= score(kept):
+        return False
+    a, b = candidate.get("per_set"), kept.get("per_set")
+    if a is None or b is None or len(a) != len(b):
+        return True
+    a, b = ([math.inf if e is None else e for e in r] for r in (a, b))
+    return sign_test(sum(x < y for x, y in zip(a, b)), sum(x > y for x, y in zip(a, b))) <= alpha
 
 
 class LocalEvaluator:
@@ -226,6 +267,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         raise ValueError(f"training option obstacles: {cfg.obstacles!r} is not one of {', '.join(ENCODINGS)}")
     if cfg.curriculum_episodes is None:
         cfg.curriculum_episodes = 0 if cfg.init else 20_000
+    if not 0 < cfg.selection_alpha <= 1:
+        raise ValueError(f"training option selection_alpha: must be in (0, 1], got {cfg.selection_alpha!r}")
     if cfg.combine not in COMBINE:
         raise ValueError(f"training option combine: {cfg.combine!r} is not one of {', '.join(COMBINE)}")
     if fixed is not None and fixed.n_max > cfg.n_max:
@@ -339,19 +382,17 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
     def run_validation():
         net.eval()
-        found, ev, sec = validate(heuristic, validation_pairs,
-                                  lambda ms: evaluator_stack(reg, cfg.seed, "torque" in ms.checks),
-                                  cfg.validation_evaluations, cfg.validation_seconds, cfg.validation_dives)
+        runs = validation_runs(heuristic, validation_pairs,
+                               lambda ms: evaluator_stack(reg, cfg.seed, "torque" in ms.checks),
+                               cfg.validation_evaluations, cfg.validation_seconds, cfg.validation_dives)
         net.train()
+        found, ev, sec = summarise(runs)
         # none found: null in the record (JSON has no infinity)
         record = {"episodes": stats["episodes"], "found": found, "of": len(validation_pairs),
-                  "evaluations_to_first": ev if found else None, "seconds_to_first": sec if found else None}
+                  "evaluations_to_first": ev if found else None, "seconds_to_first": sec if found else None,
+                  "per_set": [r[0] if r else None for r in runs]}
         stats["validations"].append(record)
-        best = stats["best_validation"]
-
-        def score(r):
-            return (r["found"], -(r["evaluations_to_first"] or 0.0))
-        if best is None or score(record) > score(best):
+        if replaces(record, stats["best_validation"], cfg.selection_alpha):
             stats["best_validation"] = record
             checkpoint(out / "best.pt")
         if cfg.keep_validated:
