@@ -865,7 +865,7 @@ def test_a_run_can_be_judged_on_a_named_catalogue_and_keep_every_judged_checkpoi
                               validation_seconds=600.0,
                               validation_module_set=str(kit), keep_validated=True)
     validations = summary["validations"]
-    assert [v["episodes"] for v in validations] == [0, 32, 64, 64]  # the start, every 32, the end
+    assert [v["episodes"] for v in validations] == [0, 32, 64]  # the start, every 32 (the end: just validated)
     assert sorted(int(p.stem) for p in (out / "validated").glob("*.pt")) == [0, 32, 64]
     cfg = summary["config"]
     tasks = dqn_train.validation_set(cfg["validation_seed"], 2, cfg["validation_targets"], cfg["max_obstacles"])

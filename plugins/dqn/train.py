@@ -541,7 +541,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                             f"val {best['found']}/{len(validation_pairs)} in {best['evaluations_to_first'] or 0:.1f} ev")
     bar.close()
     stats["seconds"] = time.perf_counter() - t_start
-    run_validation()
+    if stats["validations"][-1]["episodes"] != stats["episodes"]:  # the last network, unless just validated
+        run_validation()
     save_last()
     log.close()
     summary = {"config": config_blob, "episodes": stats["episodes"], "gradient_steps": stats["gradient_steps"],
