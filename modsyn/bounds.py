@@ -31,7 +31,7 @@ import numpy as np
 from .arrangement import Arrangement
 from .chain import Chain, within_torque_limits
 from .robot import coal_shape, coal_transform
-from .tool_check import Blocked, first_blocked
+from .tool_check import HELD_QUERIES, Allowance, Blocked, first_blocked
 
 GRAVITY = 9.81  # pinocchio's default, which the torque evaluator uses
 CHECKS = ("length", "base", "tool", "torque")
@@ -212,9 +212,10 @@ class Pruner:
       whole subtree.
     - base: body 0 (the base and the first actuator's housing) does not move with the joints; if any of its shapes
       touches an obstacle, every configuration collides. Known once the first actuator is placed.
-    - tool: the end-effector's own shapes overlap an obstacle at every tip pose that reaches some target
-      (`modsyn.tool_check`); every robot ending in it fails. `unreachable()` says when that holds for every
-      end-effector of the catalogue: then no robot is feasible and no search need start.
+    - tool: the end-effector's own shapes, or they and those of the module holding it, overlap an obstacle at every
+      tip pose that reaches some target (`modsyn.tool_check`); every robot ending in it (in the two) fails.
+      `unreachable()` says when that holds for every end-effector of the catalogue, alone or on each module that can
+      hold it: then no robot is feasible and no search need start.
     - torque (only with the `torque` evaluator in the stack): a lower bound on the static torque of the first joint,
       valid for every configuration that puts the tip within eps_p of a target (`torque_bound`). Complete
       arrangements only: appending modules can lower the bound, so a partial one's says nothing of its completions.
@@ -244,6 +245,8 @@ class Pruner:
         self._segments: dict[tuple, tuple] = {}
         self._axes: dict[tuple, tuple] = {}  # `_first_axis` by prefix
         self._blocked: dict[int, Blocked | None] = {}  # `tool_blocked` by end-effector index
+        self._held: dict[tuple[int, int], Blocked | None] = {}  # `held_blocked` by (holder, end-effector)
+        self._held_allowance = Allowance(HELD_QUERIES)
         # per module, |output - centre of mass| and |centre of mass| (`torque_bound`'s R_k and D_k terms)
         coms = [np.asarray(m.com, dtype=float) for m in ms.modules]
         self._com_offsets = [(float(np.linalg.norm(M[:3, 3] - c)), float(np.linalg.norm(c)))
@@ -289,10 +292,39 @@ class Pruner:
             self._blocked[j] = first_blocked(self.ms.modules[j], self.task)
         return self._blocked[j]
 
+    def held_blocked(self, h: int, j: int) -> Blocked | None:
+        """The first target end-effector j on module h is proven unable to reach, or None; proofs of all pairs share
+        HELD_QUERIES distance queries. A base holds nothing here: its pose is the task's, not a free one."""
+        if (h, j) not in self._held:
+            holder = self.ms.modules[h]
+            self._held[(h, j)] = None if holder.kind == "base" else first_blocked(
+                self.ms.modules[j], self.task, holder=holder, allowance=self._held_allowance)
+        return self._held[(h, j)]
+
+    def end_blocked(self, indices: tuple) -> Blocked | None:
+        """The tool check of a complete arrangement (module indices): its end-effector's proof, alone or on the
+        module before it."""
+        j = indices[-1]
+        return self.tool_blocked(j) or (self.held_blocked(indices[-2], j) if len(indices) > 1 else None)
+
     def unreachable(self) -> list[Blocked] | None:
-        """When no end-effector of the catalogue passes the tool check: one proof per end-effector; else None."""
-        proofs = [self.tool_blocked(int(j)) for j in np.flatnonzero(self.ms.is_end_effector)]
-        return proofs if proofs and all(p is not None for p in proofs) else None
+        """When no end-effector of the catalogue passes the tool check, alone or on any module that can hold it: the
+        proofs (one per end-effector, or one per holder of it); else None."""
+        proofs = []
+        for j in np.flatnonzero(self.ms.is_end_effector):
+            alone = self.tool_blocked(int(j))
+            if alone is not None:
+                proofs.append(alone)
+                continue
+            holders = np.flatnonzero(self.ms.follows[:, j])
+            for h in holders:
+                held = self.held_blocked(int(h), int(j))
+                if held is None:
+                    return None
+                proofs.append(held)
+            if not len(holders):
+                return None
+        return proofs or None
 
     def _first_axis(self, prefix: tuple) -> tuple[np.ndarray, np.ndarray, float]:
         """(origin o, w = z x a, |w|) of joint 1 for the arrangement prefix ending at its actuator: every complete
@@ -369,7 +401,7 @@ class Pruner:
             return "length"
         if self.body0_collides(arrangement):
             return "base"
-        if arrangement.complete and self.tool_blocked(arrangement.indices[-1]) is not None:
+        if arrangement.complete and self.end_blocked(arrangement.indices) is not None:
             return "tool"
         if arrangement.complete and not self.torque_ok(arrangement):
             return "torque"
@@ -409,7 +441,7 @@ class Pruner:
                                                    for shape, origin in self.shapes[j]):
                 yield child, cost, math.inf, "base"
                 continue
-            if ms.is_end_effector[j] and self.tool_blocked(j) is not None:
+            if ms.is_end_effector[j] and self.end_blocked(child.indices) is not None:
                 yield child, cost, math.inf, "tool"
                 continue
             if ms.is_end_effector[j] and self.use_torque and not self.torque_ok(child):

@@ -18,6 +18,13 @@ part (boxes, spheres, cylinders, capsules; a mesh is left out, which can only we
 work, in cells per target and in distance queries per target and per caller (`Allowance`: a task of many targets
 among many obstacles stays cheap): running out means "not proven", never "blocked".
 
+The module that holds the end-effector rides with it too. A link or bracket is rigid with it, so its shapes join the
+tool's as they are. An actuator's body turns about its output z axis by the joint angle, which the tip pose does not
+fix; what stays in place at every angle does (`_invariant`): a box, cylinder or capsule along that axis, e off it,
+holds the coaxial cylinder (capsule) of its inscribed radius less e at every angle, and a sphere the sphere of its
+radius less e. `blocking(tool, target, task, holder=h)` proves that no robot ending in h and the tool reaches the
+target.
+
 The proof holds relative to what the evaluators call a collision (coal, no security margin), as the Pruner's base
 check does.
 """
@@ -30,6 +37,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .module import Shape
 from .robot import coal_shape, coal_transform
 from .rotations import rotation_about
 
@@ -39,6 +47,7 @@ SLACK = 1e-9       # the tolerances are widened by this, so that rounding never 
 MAX_CELLS = 4000   # per (end-effector, target); the blocked targets of the benchmark's tasks take 19-103
 MAX_QUERIES = 20_000  # coal distance queries per (end-effector, target): about 0.2 s
 TOOL_QUERIES = 100_000  # per end-effector over a task's targets (`first_blocked`, the Pruner's): about 1 s
+HELD_QUERIES = 100_000  # for every (holder, end-effector) pair of a catalogue together (the Pruner's)
 
 
 class Allowance:
@@ -50,18 +59,24 @@ class Allowance:
 
 @dataclass(frozen=True)
 class Blocked:
-    """A proof that end-effector `tool` cannot reach target `target` (its index): the obstacles (indices into
-    `task.obstacles`, with a description each) its shapes overlap at every admissible pose, and the cells it took."""
+    """A proof that end-effector `tool` (held by the module `holder`, if named) cannot reach target `target` (its
+    index): the obstacles (indices into `task.obstacles`, with a description each) its shapes overlap at every
+    admissible pose, and the cells it took."""
     tool: str
     target: int
     obstacles: tuple[int, ...]
     described: tuple[str, ...]
     cells: int
+    holder: str | None = None
 
     def message(self) -> str:
-        return (f"target {self.target}: the end-effector {self.tool!r} overlaps "
-                f"{'; '.join(self.described)} at every pose within the task's tolerances, so no robot ending in it "
-                f"reaches the target")
+        if self.holder is None:
+            return (f"target {self.target}: the end-effector {self.tool!r} overlaps "
+                    f"{'; '.join(self.described)} at every pose within the task's tolerances, so no robot ending in "
+                    f"it reaches the target")
+        return (f"target {self.target}: the end-effector {self.tool!r} on {self.holder!r} overlaps "
+                f"{'; '.join(self.described)} at every pose within the task's tolerances (whatever the joint angle), "
+                f"so no robot ending in the two reaches the target")
 
 
 def _describe(k: int, o) -> str:
@@ -70,20 +85,52 @@ def _describe(k: int, o) -> str:
 
 
 class _Tool:
-    """An end-effector's convex shapes in its tip frame, each with its radius max |x| about the tip."""
+    """An end-effector's convex shapes in its tip frame, and those of the module holding it where one is given (an
+    actuator's: their `_invariant` parts), each with its radius max |x| about the tip."""
 
-    def __init__(self, tool):
-        self.name = tool.name
+    def __init__(self, tool, holder=None):
+        self.name, self.holder = tool.name, None if holder is None else holder.name
+        placed = [(s, s.origin.matrix) for s in tool.shapes if s.type in CONVEX]
+        if holder is not None:
+            to_output = np.linalg.inv(holder.transform.matrix)  # the holder's output frame is the tool's input
+            for s in holder.shapes:
+                if s.type in CONVEX:
+                    P = to_output @ s.origin.matrix
+                    part = (s, P) if holder.joint is None else _invariant(s, P)
+                    if part is not None:
+                        placed.append(part)
         to_tip = np.linalg.inv(tool.transform.matrix)
         self.items = []  # (coal shape, pose in the tip frame, radius about the tip)
-        for s in tool.shapes:
-            if s.type not in CONVEX:
-                continue
-            P = to_tip @ s.origin.matrix
+        for s, P in placed:
+            P = to_tip @ P
             self.items.append((coal_shape(s), P, float(np.linalg.norm(P[:3, 3]) + np.linalg.norm(s.half_extents))))
         self.radius = max((r for _, _, r in self.items), default=0.0)
         # spin about the tool axis changes nothing when every shape is a solid of revolution about it
         self.symmetric = all(_about_axis(shape, P) for shape, P, _ in self.items)
+
+
+def _invariant(s: Shape, P: np.ndarray) -> tuple[Shape, np.ndarray] | None:
+    """The part of shape `s` (pose P in an actuator's output frame) that is inside it at every angle of the joint
+    (a rotation about that frame's z axis), as (shape, pose), or None. A shape e off the axis and tilted by delta from
+    it loses e, and delta times its extent, from its radius (and that from its half-length)."""
+    e = math.hypot(P[0, 3], P[1, 3])
+    if s.type == "sphere":
+        radius, half, tilt = s.dims[0] - e, 0.0, 0.0
+    else:
+        c = min(1.0, abs(P[2, 2]))
+        # a rotation by delta about the shape's centre moves its points by at most delta times their distance to it
+        tilt = math.acos(c) * float(np.linalg.norm(s.half_extents))
+        inscribed = min(s.dims[0], s.dims[1]) / 2 if s.type == "box" else s.dims[0]
+        radius, half = inscribed - e - tilt, (s.dims[2] if s.type == "box" else s.dims[1]) / 2 - tilt
+    if radius <= 0 or half < 0:
+        return None
+    Q = np.eye(4)
+    Q[2, 3] = P[2, 3]
+    if s.type == "sphere":
+        return Shape("sphere", (radius,)), Q
+    if half == 0:
+        return None
+    return Shape("capsule" if s.type == "capsule" else "cylinder", (radius, 2 * half)), Q
 
 
 def _about_axis(shape, P) -> bool:
@@ -96,16 +143,18 @@ def _about_axis(shape, P) -> bool:
 
 
 def blocking(tool, target, task, target_index: int = 0, max_cells: int = MAX_CELLS,
-             allowance: Allowance | None = None) -> Blocked | None:
-    """A proof that `tool` (an end-effector Module) overlaps an obstacle at every pose reaching `target` within the
-    task's tolerances, or None when there is a collision-free such pose or no proof within `max_cells` cells and
-    MAX_QUERIES queries (and what is left of `allowance`, which the queries spend)."""
-    return _blocking(_Tool(tool), target, task, target_index, max_cells, allowance or Allowance(MAX_QUERIES))
+             allowance: Allowance | None = None, holder=None) -> Blocked | None:
+    """A proof that `tool` (an end-effector Module; on the module `holder`, if given) overlaps an obstacle at every
+    pose reaching `target` within the task's tolerances, or None when there is a collision-free such pose or no proof
+    within `max_cells` cells and MAX_QUERIES queries (and what is left of `allowance`, which the queries spend)."""
+    return _blocking(_Tool(tool, holder), target, task, target_index, max_cells, allowance or Allowance(MAX_QUERIES))
 
 
-def first_blocked(tool, task, queries: int = TOOL_QUERIES) -> Blocked | None:
-    """The first target of `task` that `tool` is proven unable to reach, its proofs spending `queries` at most."""
-    shapes, allowance = _Tool(tool), Allowance(queries)
+def first_blocked(tool, task, queries: int = TOOL_QUERIES, holder=None,
+                  allowance: Allowance | None = None) -> Blocked | None:
+    """The first target of `task` that `tool` (on `holder`, if given) is proven unable to reach, its proofs spending
+    `queries` at most (or what is left of `allowance`, shared with other proofs)."""
+    shapes, allowance = _Tool(tool, holder), allowance or Allowance(queries)
     return next((b for i, t in enumerate(task.targets)
                  if (b := _blocking(shapes, t, task, i, MAX_CELLS, allowance)) is not None), None)
 
@@ -179,7 +228,7 @@ def _blocking(shapes: _Tool, target, task, target_index, max_cells, allowance) -
             c2[i] = c[i] + sign * h2[i]
             stack.append((c2, h2))
     return Blocked(shapes.name, target_index, tuple(sorted(used)),
-                   tuple(_describe(k, task.obstacles[k]) for k in sorted(used)), cells)
+                   tuple(_describe(k, task.obstacles[k]) for k in sorted(used)), cells, shapes.holder)
 
 
 def _least_norm(c: np.ndarray, h: np.ndarray) -> float:

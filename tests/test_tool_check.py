@@ -12,14 +12,14 @@ import pytest
 
 from modsyn.arrangement import Arrangement
 from modsyn.bounds import Pruner
-from modsyn.module import Module
+from modsyn.module import Module, Origin, Shape
 from modsyn.moduleset import ModuleSet
 from modsyn.registry import registry
 from modsyn.robot import Robot, coal_shape
 from modsyn.rotations import rotation_about
 from modsyn.search import Budget, search
 from modsyn.task import Box, Target, Task, random_task
-from modsyn.tool_check import Allowance, blocking
+from modsyn.tool_check import Allowance, _invariant, blocking
 
 import small_tasks as st
 from modsyn_plugins.exhaustive import Exhaustive
@@ -228,6 +228,164 @@ def test_a_search_on_a_task_no_robot_can_do_stops_before_any_evaluation(tmp_path
     assert out.exit_code != 0
     assert "no robot of hebi-11 can do this task" in out.output and "target 0" in out.output
     assert not (tmp_path / "out" / "result.json").exists()
+
+
+# -- the module that holds the tool --------------------------------------------------------------------------------
+def _inside(shape, P, x) -> bool:
+    """Whether point x (the shape's parent frame) lies in `shape` at pose P: the primitives' own definitions."""
+    y = np.linalg.inv(P) @ np.append(x, 1.0)
+    d = shape.dims
+    if shape.type == "box":
+        return bool(np.all(np.abs(y[:3]) <= np.asarray(d) / 2 + 1e-12))
+    if shape.type == "sphere":
+        return bool(np.linalg.norm(y[:3]) <= d[0] + 1e-12)
+    if shape.type == "cylinder":
+        return bool(math.hypot(y[0], y[1]) <= d[0] + 1e-12 and abs(y[2]) <= d[1] / 2 + 1e-12)
+    z = min(max(y[2], -d[1] / 2), d[1] / 2)  # capsule: within its radius of its segment
+    return bool(np.linalg.norm(y[:3] - [0.0, 0.0, z]) <= d[0] + 1e-12)
+
+
+def _rot_z(q):
+    T = np.eye(4)
+    T[:2, :2] = [[math.cos(q), -math.sin(q)], [math.sin(q), math.cos(q)]]
+    return T
+
+
+@pytest.mark.parametrize("shape, xyz, rpy", [
+    (Shape("box", (0.106, 0.072, 0.027)), (-0.0142, -0.0031, -0.0155), (0.0, 0.0, 0.4)),  # hebi-11's X5-9, turned
+    (Shape("box", (0.1, 0.1, 0.05)), (0.01, 0.0, -0.03), (0.02, -0.01, 0.0)),  # tilted by 1.3 degrees
+    (Shape("cylinder", (0.04, 0.06)), (0.0, 0.015, -0.03), (math.pi, 0.0, 0.0)),
+    (Shape("capsule", (0.03, 0.05)), (0.005, 0.005, -0.04), (0.0, 0.0, 0.0)),
+    (Shape("sphere", (0.05,)), (0.02, -0.01, -0.05), (0.0, 0.0, 0.0)),
+])
+def test_an_actuator_body_holds_its_invariant_part_at_every_joint_angle(shape, xyz, rpy):
+    """The part `_invariant` keeps of a shape in an actuator's output frame is a solid of revolution about the joint
+    axis, and every point of it lies in the shape turned by any joint angle (points sampled in it and on its surface,
+    angles at random)."""
+    P = Origin(xyz, rpy).matrix
+    part, Q = _invariant(shape, P)
+    assert np.allclose(Q[:3, :3], np.eye(3)) and np.allclose(Q[:2, 3], 0.0)
+    rng = np.random.default_rng(2)
+    r, half = part.dims[0], (part.dims[1] / 2 if part.type != "sphere" else 0.0)
+    for _ in range(2000):
+        if part.type == "sphere":
+            v = rng.normal(size=3)
+            x = v / np.linalg.norm(v) * r * rng.uniform() ** (1 / 3)
+        else:
+            a, rho = rng.uniform(0, 2 * math.pi), r * math.sqrt(rng.uniform(0.6, 1.0))  # mostly near the rim
+            z = rng.uniform(-half, half)
+            if part.type == "capsule":  # and the end caps
+                z += np.sign(z) * rng.uniform() * math.sqrt(max(r * r - rho * rho, 0.0))
+            x = np.array([rho * math.cos(a), rho * math.sin(a), z])
+        x = x + Q[:3, 3]
+        q = rng.uniform(-math.pi, math.pi)
+        assert _inside(shape, _rot_z(q) @ P, x)
+    # a shape across the axis keeps nothing: its turns share no volume
+    assert _invariant(Shape("box", (0.02, 0.02, 0.02)), Origin((0.05, 0.0, 0.0)).matrix) is None
+    assert _invariant(Shape("cylinder", (0.02, 0.1)), Origin((0.0, 0.0, 0.0), (math.pi / 2, 0, 0)).matrix) is None
+
+
+def _held_target_task():
+    """A hebi-11 robot at a collision-free configuration, its tip's pose the target, and a plate across the tool axis
+    around the body of the actuator that holds the tool (X5-9: its housing 0-2.7 cm behind the tool's input), clear
+    of the tool at the target's own pose."""
+    ms, arrangement, robot, q, task = _buried_target_task()
+    target = task.targets[0]
+    tool = ms["tool"]
+    # the tool's input is 5 cm behind the tip; the plate spans 0.4-6 cm behind the input, 16 cm wide, turned with the
+    # tip so that it is square to the axis
+    T = robot.fk(q)
+    centre = target.position - (0.05 + 0.032) * target.axis
+    plate = Box(tuple(centre), (0.16, 0.16, 0.056), T[:3, :3])
+    return ms, arrangement, robot, q, Task((target,), boxes=(plate,), name="held", module_set="hebi-11"), tool
+
+
+def test_a_tool_whose_holder_cannot_fit_is_proven_blocked_on_it_and_every_sampled_pose_collides():
+    ms, arrangement, robot, q, task, tool = _held_target_task()
+    target = task.targets[0]
+    holder = ms["X5-9"]
+    assert blocking(tool, target, task) is None  # the tool alone fits: the target's own pose is clear
+    assert not tool_collides(tool, robot.fk(q), task)
+    proof = blocking(tool, target, task, holder=holder)
+    assert proof is not None and proof.holder == "X5-9"
+    assert "'tool' on 'X5-9'" in proof.message() and "whatever the joint angle" in proof.message()
+    # the actuator's whole housing, turned by any joint angle, at admissible tip poses: it always touches the plate
+    rng = np.random.default_rng(4)
+    housing = holder.shapes[0]
+    for T_tip in admissible_poses(target, task, rng, 1500):
+        tool_input = T_tip @ np.linalg.inv(tool.transform.matrix)
+        holder_input = tool_input @ _rot_z(-rng.uniform(-math.pi, math.pi)) @ np.linalg.inv(holder.transform.matrix)
+        o = task.obstacles[0]
+        assert coal.collide(coal_shape(housing), _tf(holder_input @ housing.origin.matrix), o.coal(),
+                            _tf(o.placement), coal.CollisionRequest(), coal.CollisionResult())
+    # and a real robot: every configuration near the target's that reaches it collides
+    assert Pruner(task, ms).reason(arrangement) == "tool"
+    checker = robot.collision_checker(task.obstacles)
+    reaching = 0
+    for _ in range(3000):
+        q2 = q + rng.normal(scale=0.01, size=len(q))
+        if task.reached(target, robot.fk(q2)):
+            reaching += 1
+            assert checker.collides(q2)
+    assert reaching >= 50
+
+
+def test_when_every_module_that_can_hold_the_tool_is_blocked_no_search_starts():
+    """The plate leaves hebi-11's tool room, but none of the seven modules that can hold it: the task is proven
+    infeasible before any evaluation, one proof per holder; a catalogue whose tool only an actuator may hold needs
+    the one proof."""
+    ms, arrangement, robot, q, task, tool = _held_target_task()
+    holders = {ms.names[h] for h in np.flatnonzero(ms.follows[:, ms.index("tool")])}
+    assert len(holders) == 7
+    proofs = Pruner(task, ms).unreachable()
+    assert proofs and {p.holder for p in proofs} == holders
+    result = search(task, ms, Exhaustive(stop_at_first=True, order="bound"), st.stack_for(("casadi-ik",)), None,
+                    Budget(seconds=30))
+    assert result.evaluations == 0 and result.summary()["proven_infeasible"]
+    assert "the end-effector 'tool' on 'X5-9'" in result.stats["unreachable"][0]
+    d = tool.to_dict()
+    d["inputs"] = ["actuator-output"]
+    only = ModuleSet("hebi-11-actuator-held", [m if m.name != "tool" else Module.from_dict(d) for m in ms.modules],
+                     n_max=ms.n_max)
+    assert [p.holder for p in Pruner(task, only).unreachable()] == ["X5-9"]
+
+
+def _holder_collides(holder, tool, T_tip, q, task) -> bool:
+    """Whether the holder's shapes (its joint at angle q, if an actuator) or the tool's, the tip at T_tip, touch an
+    obstacle."""
+    tool_input = T_tip @ np.linalg.inv(tool.transform.matrix)
+    turn = _rot_z(-q) if holder.joint is not None else np.eye(4)
+    holder_input = tool_input @ turn @ np.linalg.inv(holder.transform.matrix)
+    for s in holder.shapes:
+        for o in task.obstacles:
+            if coal.collide(coal_shape(s), _tf(holder_input @ s.origin.matrix), o.coal(), _tf(o.placement),
+                            coal.CollisionRequest(), coal.CollisionResult()):
+                return True
+    return tool_collides(tool, T_tip, task)
+
+
+def test_every_held_proof_on_protocol_tasks_holds_for_sampled_poses():
+    """Soundness on the benchmark's task stream (seed 7) for every (holder, end-effector) pair of handmade-6dof and
+    hebi-11: where the pair is proven blocked, the holder's whole shapes at any joint angle, or the tool's, touch an
+    obstacle at every sampled admissible pose."""
+    rng, sample_rng = np.random.default_rng(7), np.random.default_rng(1)
+    kits = [registry().module_set(HANDMADE), registry().module_set("hebi-11")]
+    proofs = 0
+    for _ in range(50):
+        task = random_task(rng)
+        for ms in kits:
+            pruner = Pruner(task, ms)
+            for j in np.flatnonzero(ms.is_end_effector):
+                for h in np.flatnonzero(ms.follows[:, j]):
+                    proof = pruner.held_blocked(int(h), int(j))
+                    if proof is None or pruner.tool_blocked(int(j)) is not None:
+                        continue
+                    proofs += 1
+                    holder, tool = ms.modules[h], ms.modules[j]
+                    target = task.targets[proof.target]
+                    for T in admissible_poses(target, task, sample_rng, 300):
+                        assert _holder_collides(holder, tool, T, sample_rng.uniform(-math.pi, math.pi), task)
+    assert proofs >= 2  # handmade-6dof's set 49: its gripper on either actuator, at target 4
 
 
 # -- a catalogue with two tools: the blocked one is pruned, the other one used --------------------------------------
