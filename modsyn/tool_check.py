@@ -47,7 +47,7 @@ SLACK = 1e-9       # the tolerances are widened by this, so that rounding never 
 MAX_CELLS = 4000   # per (end-effector, target); the blocked targets of the benchmark's tasks take 19-103
 MAX_QUERIES = 20_000  # coal distance queries per (end-effector, target): about 0.2 s
 TOOL_QUERIES = 100_000  # per end-effector over a task's targets (`first_blocked`, the Pruner's): about 1 s
-HELD_QUERIES = 100_000  # for every (holder, end-effector) pair of a catalogue together (the Pruner's)
+HELD_QUERIES = 30_000  # for every (holder, end-effector) pair of a catalogue together (the Pruner's): 0.3 s at most
 
 
 class Allowance:
