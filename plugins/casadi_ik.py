@@ -11,11 +11,14 @@ clock checked between them when a deadline is given):
    points along the bodies against the obstacle boxes and against each other (the IK-time approximation of the
    collision constraint), restarted from their pose solutions; coal again has the last word;
 3. targets still not reached get `retry_restarts` fresh random restarts through stages 1 and 2 (a second round):
-   16 restarts miss solutions that more find, and a reached target pays nothing for the second round.
+   16 restarts miss solutions that more find, and a reached target pays nothing for the second round. With
+   `retry_missing` only a robot whose first round missed at most that many targets gets it: a search that scores
+   every target of every robot (genetic) then pays for it only on the robots it can make feasible.
 """
 from __future__ import annotations
 
 import time
+from collections import Counter
 import zlib
 from dataclasses import replace
 
@@ -54,16 +57,19 @@ class CasadiIK(Configurable):
                               between(0.0, 0.5)),
         "retry_restarts": Option(48, int, "fresh restarts, through both stages again, for a target the first ones "
                                           "did not reach (0: none)", between(0, 1024)),
+        "retry_missing": Option(None, int, "the second round only for a robot whose first round missed at most this "
+                                           "many targets (default: any)", between(0, 1_000_000)),
         "pose_checks": Option(True, bool, "pick only solutions the stack's later pose checks accept (torque limits); "
                                           "false: the first collision-free one (the choice before this option)"),
     }
 
     def __init__(self, registry=None, *, iterations, check_every, collision_iterations, collision_restarts, restarts,
-                 seed, body_radius, pose_checks, retry_restarts):
+                 seed, body_radius, pose_checks, retry_restarts, retry_missing):
         # typed, checked and defaulted by the option table (Configurable)
         self.iterations, self.check_every, self.collision_iterations = iterations, check_every, collision_iterations
         self.collision_restarts, self.restarts, self.seed = collision_restarts, restarts, seed
         self.body_radius, self.pose_checks, self.retry_restarts = body_radius, pose_checks, retry_restarts
+        self.retry_missing = retry_missing
 
     def prepare(self, module_set, task) -> None:
         """Build (and on a new machine compile) the CasADi steps this task can need, before any clock starts."""
@@ -121,15 +127,24 @@ class CasadiIK(Configurable):
             schedule = _chunks(items, CHUNK_COLUMNS)
         else:
             schedule = _growing([items[i] for i in _order(fail_fast, len(items))], CHUNK_COLUMNS)
+        # with `retry_missing`, a whole evaluation's second round waits for every first round: it goes only to the
+        # robots that missed few targets
+        deferred = self.retry_missing is not None and fail_fast is None
+        missed = Counter()  # targets each robot's first round missed so far
         for chunk in schedule:
             if _past(deadline):
                 complete = False
                 break
             complete = self._solve(chunk, pairs, checkers, Qs, Ps, jm, results, deadline, refusal) and complete
-            complete = self._second_round(chunk, pairs, checkers, Ps, jm, results, deadline, refusal) and complete
+            missed.update(k for k, i, _ in chunk if (k, i) in results and not results[(k, i)].reached)
+            if not deferred:
+                complete = self._second_round(chunk, pairs, checkers, Ps, jm, results, deadline, refusal,
+                                              missed) and complete
             if fail_fast is not None and not all(results[(k, i)].reached for k, i, _ in chunk):
                 skipped = True
                 break
+        if deferred and complete:
+            complete = self._second_round(items, pairs, checkers, Ps, jm, results, deadline, refusal, missed)
         datas, poses = {}, {}
         for k, i, R in items:
             robot, task = pairs[k]
@@ -222,11 +237,15 @@ class CasadiIK(Configurable):
                 results[it[:2]] = again
         return True
 
-    def _second_round(self, chunk, pairs, checkers, Ps, jm, results, deadline, refusal) -> bool:
+    def _second_round(self, chunk, pairs, checkers, Ps, jm, results, deadline, refusal, missed) -> bool:
         """Fresh restarts (`retry_restarts` each, seeded by robot and target) for the targets of `chunk` the first
-        round did not reach; an answer they reach replaces the first round's, which otherwise stands. False when the
-        deadline cut them short."""
+        round did not reach, of robots whose first round `missed` (so far) at most `retry_missing`; an answer they
+        reach replaces the first round's, which otherwise stands. False when the deadline cut them short. A verdict
+        agrees with the whole evaluation: once a robot's first round has missed more, none of its misses is retried,
+        nor would be in the whole evaluation, and the robot fails either way."""
         again = [(k, i) for k, i, _ in chunk if not results[(k, i)].reached and results[(k, i)].failure != "time"]
+        if self.retry_missing is not None:
+            again = [(k, i) for k, i in again if missed[k] <= self.retry_missing]
         if not again or not self.retry_restarts:
             return True
         R = self.retry_restarts

@@ -318,3 +318,30 @@ def test_a_second_round_of_restarts_reaches_what_the_first_missed_and_loses_noth
                 gained += r2.reached
     print(f"\nsecond round: {gained} of the {missed} FK-made targets the first round missed")
     assert missed > 0 and gained > 0
+
+
+def test_the_second_round_goes_only_to_robots_that_missed_few_targets(hebi11, reg, rng, fk_targets):
+    """`retry_missing=m`: a robot whose first round missed at most m targets gets the second round as without the
+    option (the same answers), one that missed more gets the first round's answers; in a verdict (fail-fast) too."""
+    first_only = EvaluatorStack([reg.evaluator("casadi-ik", retry_restarts=0)])
+    both = EvaluatorStack([reg.evaluator("casadi-ik")])
+    seen = set()
+    for _ in range(40):
+        robot = Robot(random_arrangement(hebi11, rng, n_joints=int(rng.integers(4, 8))))
+        targets, _ = fk_targets(robot, rng, 10, ())
+        task = Task(tuple(targets))
+        one, two = first_only.evaluate(robot, task), both.evaluate(robot, task)
+        misses = sum(not r.reached for r in one.targets)
+        for m in (0, 1, 2):
+            limited = EvaluatorStack([reg.evaluator("casadi-ik", retry_missing=m)]).evaluate(robot, task)
+            expected = two if misses <= m else one
+            for r, e in zip(limited.targets, expected.targets):
+                assert r.reached == e.reached and np.array_equal(r.joint_angles, e.joint_angles)
+            seen.add(misses <= m)
+            verdict = EvaluatorStack([reg.evaluator("casadi-ik", retry_missing=m)]).evaluate(
+                robot, task, fail_fast=list(range(len(targets))))
+            if misses <= m:  # a robot the full evaluation's second round makes feasible gets it in the verdict too
+                assert verdict.feasible == two.feasible
+            else:
+                assert not verdict.feasible
+    assert seen == {True, False}  # both kinds of robot were met
