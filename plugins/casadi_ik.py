@@ -18,8 +18,8 @@ clock checked between them when a deadline is given):
 from __future__ import annotations
 
 import time
-from collections import Counter
 import zlib
+from collections import Counter
 from dataclasses import replace
 
 import numpy as np
