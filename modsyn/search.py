@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -92,6 +93,13 @@ class SearchContext:
         # per target, how often an evaluation failed it: the order of `evaluate(..., verdict=True)`
         self._failures = np.zeros(len(task.targets), dtype=int)
         self._distance = -np.linalg.norm(task.target_array[:, :3] - taskfile.base_point(task), axis=1)
+
+    @cached_property
+    def pruner(self):
+        """The necessary checks of this task, catalogue and evaluator stack (`modsyn.bounds.Pruner`), built once:
+        `search()` and the searcher share its proofs (the tool check's are the costly ones)."""
+        from .bounds import Pruner
+        return Pruner(self.task, self.module_set, self.evaluator.names, self.evaluator.torque_margin)
 
     def _likely_failures(self) -> list[int]:
         """Target indices, most often failed first; before any failure (and among equals), the farthest first."""
@@ -244,12 +252,10 @@ def search(task: Task, module_set: ModuleSet, searcher, evaluator: EvaluatorStac
     for part in [*evaluator.evaluators, heuristic]:
         if isinstance(part, Prepares):
             part.prepare(module_set, task)
-    from .bounds import Pruner
-    pruner = Pruner(task, module_set)
     ctx = SearchContext(task, module_set, evaluator, heuristic, budget, seed, on_event)
     if task.w_joints >= 0 and task.w_mass >= 0:
-        ctx.floor = pruner.root_bound()
-    unreachable = pruner.unreachable()
+        ctx.floor = ctx.pruner.root_bound()
+    unreachable = ctx.pruner.unreachable()
     if unreachable:
         # proven before any evaluation: every end-effector overlaps an obstacle at some target, whatever holds it
         ctx.lower_bound = math.inf

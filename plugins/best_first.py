@@ -255,8 +255,7 @@ class BestFirst(Configurable):
     def _setup(self, ctx):
         if ctx.heuristic is None:
             raise ValueError(f"{self.name} search needs a heuristic (e.g. none, ha-nlp, dqn)")
-        margin = ctx.evaluator.torque_margin
-        pruner = Pruner(ctx.task, ctx.module_set, ctx.evaluator.names, margin)
+        pruner = ctx.pruner
         counts = {c: 0 for c in (*CHECKS, "incumbent")}
         if self.bound:
             ctx.stats["pruned_nodes"] = counts  # the same dict, so the counts stay current while the search runs

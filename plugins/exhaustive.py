@@ -26,7 +26,7 @@ from __future__ import annotations
 import heapq
 
 from modsyn.arrangement import Arrangement
-from modsyn.bounds import CHECKS, Pruner
+from modsyn.bounds import CHECKS
 from modsyn.hookspecs import hookimpl
 from modsyn.interfaces import Configurable, Option, one_of
 
@@ -54,7 +54,7 @@ class Exhaustive(Configurable):
         ms, task = ctx.module_set, ctx.task
         if task.w_joints < 0 or task.w_mass < 0:
             raise ValueError("exhaustive: cost order needs non-negative weights")
-        pruner = Pruner(task, ms, ctx.evaluator.names, ctx.evaluator.torque_margin)
+        pruner = ctx.pruner
         self.pruned = {c: 0 for c in CHECKS}
         self.pruned_nodes = {c: 0 for c in CHECKS}
         ctx.stats["pruned"] = self.pruned  # the same dicts, so the counts stay current while the search runs
