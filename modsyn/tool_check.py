@@ -114,21 +114,15 @@ def _invariant(s: Shape, P: np.ndarray) -> tuple[Shape, np.ndarray] | None:
     (a rotation about that frame's z axis), as (shape, pose), or None. A shape e off the axis and tilted by delta from
     it loses e, and delta times its extent, from its radius (and that from its half-length)."""
     e = math.hypot(P[0, 3], P[1, 3])
-    if s.type == "sphere":
-        radius, half, tilt = s.dims[0] - e, 0.0, 0.0
-    else:
-        c = min(1.0, abs(P[2, 2]))
-        # a rotation by delta about the shape's centre moves its points by at most delta times their distance to it
-        tilt = math.acos(c) * float(np.linalg.norm(s.half_extents))
-        inscribed = min(s.dims[0], s.dims[1]) / 2 if s.type == "box" else s.dims[0]
-        radius, half = inscribed - e - tilt, (s.dims[2] if s.type == "box" else s.dims[1]) / 2 - tilt
-    if radius <= 0 or half < 0:
-        return None
-    Q = np.eye(4)
+    Q = np.eye(4)  # on the axis, at the shape's height
     Q[2, 3] = P[2, 3]
     if s.type == "sphere":
-        return Shape("sphere", (radius,)), Q
-    if half == 0:
+        return (Shape("sphere", (s.dims[0] - e,)), Q) if s.dims[0] > e else None
+    # a rotation by delta about the shape's centre moves its points by at most delta times their distance to it
+    tilt = math.acos(min(1.0, abs(P[2, 2]))) * float(np.linalg.norm(s.half_extents))
+    inscribed = min(s.dims[0], s.dims[1]) / 2 if s.type == "box" else s.dims[0]
+    radius, half = inscribed - e - tilt, (s.dims[2] if s.type == "box" else s.dims[1]) / 2 - tilt
+    if radius <= 0 or half <= 0:
         return None
     return Shape("capsule" if s.type == "capsule" else "cylinder", (radius, 2 * half)), Q
 

@@ -15,7 +15,7 @@ from modsyn.bounds import Pruner
 from modsyn.module import Module, Origin, Shape
 from modsyn.moduleset import ModuleSet
 from modsyn.registry import registry
-from modsyn.robot import Robot, coal_shape
+from modsyn.robot import Robot, coal_shape, coal_transform
 from modsyn.rotations import rotation_about
 from modsyn.search import Budget, search
 from modsyn.task import Box, Target, Task, random_task
@@ -27,20 +27,13 @@ from modsyn_plugins.exhaustive import Exhaustive
 HANDMADE = str(Path(__file__).resolve().parents[1] / "bench" / "catalogues" / "handmade-6dof.json")
 
 
-def _tf(T):
-    tf = coal.Transform3s()
-    tf.setRotation(np.array(T[:3, :3]))
-    tf.setTranslation(np.array(T[:3, 3]))
-    return tf
-
-
 def tool_collides(tool, T_tip, task) -> bool:
     """Whether the end-effector's shapes, its tip at T_tip, touch an obstacle (coal, as the collision checker)."""
     to_input = T_tip @ np.linalg.inv(tool.transform.matrix)
     for s in tool.shapes:
-        tf = _tf(to_input @ s.origin.matrix)
+        tf = coal_transform(to_input @ s.origin.matrix)
         for o in task.obstacles:
-            if coal.collide(coal_shape(s), tf, o.coal(), _tf(o.placement), coal.CollisionRequest(),
+            if coal.collide(coal_shape(s), tf, o.coal(), coal_transform(o.placement), coal.CollisionRequest(),
                             coal.CollisionResult()):
                 return True
     return False
@@ -316,8 +309,8 @@ def test_a_tool_whose_holder_cannot_fit_is_proven_blocked_on_it_and_every_sample
         tool_input = T_tip @ np.linalg.inv(tool.transform.matrix)
         holder_input = tool_input @ _rot_z(-rng.uniform(-math.pi, math.pi)) @ np.linalg.inv(holder.transform.matrix)
         o = task.obstacles[0]
-        assert coal.collide(coal_shape(housing), _tf(holder_input @ housing.origin.matrix), o.coal(),
-                            _tf(o.placement), coal.CollisionRequest(), coal.CollisionResult())
+        assert coal.collide(coal_shape(housing), coal_transform(holder_input @ housing.origin.matrix), o.coal(),
+                            coal_transform(o.placement), coal.CollisionRequest(), coal.CollisionResult())
     # and a real robot: every configuration near the target's that reaches it collides
     assert Pruner(task, ms).reason(arrangement) == "tool"
     checker = robot.collision_checker(task.obstacles)
@@ -358,7 +351,8 @@ def _holder_collides(holder, tool, T_tip, q, task) -> bool:
     holder_input = tool_input @ turn @ np.linalg.inv(holder.transform.matrix)
     for s in holder.shapes:
         for o in task.obstacles:
-            if coal.collide(coal_shape(s), _tf(holder_input @ s.origin.matrix), o.coal(), _tf(o.placement),
+            if coal.collide(coal_shape(s), coal_transform(holder_input @ s.origin.matrix), o.coal(),
+                            coal_transform(o.placement),
                             coal.CollisionRequest(), coal.CollisionResult()):
                 return True
     return tool_collides(tool, T_tip, task)
