@@ -73,6 +73,8 @@ def main() -> None:
         if args.kit:
             for kit, firsts in per_kit.items():
                 print(f"  {kit}: evaluations to first {' '.join('-' if e is None else str(e) for e in firsts)}")
+        else:  # a kit per task
+            print(f"  evaluations to first {' '.join('-' if e is None else str(e) for (e,) in per_kit.values())}")
         ev = [e for e, _ in found]
         print(f"{name}: found {len(found)}/{len(kits)}, evaluations to first median "
               f"{statistics.median(ev) if ev else '-'} mean {statistics.mean(ev) if ev else '-'}, time to first mean "

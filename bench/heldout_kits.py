@@ -2,6 +2,8 @@
 
 - `kit-heldout-9001.json`: `modsyn.synthetic.random_kit` drawn with seed 9001. Training draws its kits from seed 0's
   stream and validates on seed [2020, 1]'s, so this kit is fresh.
+- `kit-heldout-9002.json`: the same with seed 9002 (session 17), a second fresh kit of the generator: a kit that
+  served no choice and no earlier table, for what the first may owe to the sessions it has been measured in.
 - `handmade-6dof.json`: parts unlike hebi-11, written by hand: a 0.12 m pedestal mount, a heavy shoulder actuator
   (1.4 kg, 60 Nm, +-2.8 rad, 8 cm tall) and a light wrist actuator (0.45 kg, 9 Nm, +-2.0 rad); round links of 0.30,
   0.45 and 0.60 m with an 8 cm offset, one of them turned by -pi/2; a 90 degree elbow; a 0.35 kg gripper 0.12 m long.
@@ -29,6 +31,7 @@ from modsyn.synthetic import random_kit
 FOLDER = Path(__file__).parent / "catalogues"
 DEV_FOLDER = Path(__file__).parent / "dev_catalogues"
 HELDOUT_SEED = 9001
+HELDOUT_SEEDS = (9001, 9002)
 
 
 def _actuator(name, mass, torque, limit, height, side):
@@ -93,13 +96,13 @@ def handmade_dev_b() -> ModuleSet:
     ], description="hand-written development kit, never benchmarked (bench/heldout_kits.py)", checks=("torque",))
 
 
-def heldout_kit() -> ModuleSet:
-    kit = random_kit(np.random.default_rng(HELDOUT_SEED), f"kit-heldout-{HELDOUT_SEED}")
-    return kit
+def heldout_kit(seed: int = HELDOUT_SEED) -> ModuleSet:
+    return random_kit(np.random.default_rng(seed), f"kit-heldout-{seed}")
 
 
 if __name__ == "__main__":
-    for folder, ms in ((FOLDER, heldout_kit()), (FOLDER, handmade()), (DEV_FOLDER, handmade_dev_b())):
+    kits = [(FOLDER, heldout_kit(seed)) for seed in HELDOUT_SEEDS]
+    for folder, ms in (*kits, (FOLDER, handmade()), (DEV_FOLDER, handmade_dev_b())):
         folder.mkdir(exist_ok=True)
         ms.save(folder / f"{ms.name}.json")
         print(folder / f"{ms.name}.json", len(ms), "modules:", ", ".join(ms.names), "checks:", ms.checks)

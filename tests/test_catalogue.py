@@ -422,12 +422,13 @@ def test_synthetic_catalogue_sizes():
 
 
 def test_random_kit_options_keep_the_default_stream_and_do_what_they_say():
-    """With its defaults random_kit draws the kit stored before torque_share and pedestals existed (the held-out
-    benchmark kit); torque_share sets which kits check torque; pedestals lifts made-up mounts, and only them."""
+    """With its defaults random_kit draws the kits stored for the benchmark (the first before torque_share and
+    pedestals existed, the second in session 17); torque_share sets which kits check torque; pedestals lifts made-up mounts, and only them."""
     from pathlib import Path
     from modsyn.synthetic import KIT_RANGES, MOUNTS, random_kit
-    stored = ModuleSet.load(Path(__file__).parents[1] / "bench" / "catalogues" / "kit-heldout-9001.json")
-    assert random_kit(np.random.default_rng(9001), "kit-heldout-9001").to_dict() == stored.to_dict()
+    for seed in (9001, 9002):
+        stored = ModuleSet.load(Path(__file__).parents[1] / "bench" / "catalogues" / f"kit-heldout-{seed}.json")
+        assert random_kit(np.random.default_rng(seed), f"kit-heldout-{seed}").to_dict() == stored.to_dict()
     assert all("torque" in random_kit(np.random.default_rng(s), "k", torque_share=1.0).checks for s in range(20))
     assert not any(random_kit(np.random.default_rng(s), "k", torque_share=0.0).checks for s in range(20))
     lo, hi = KIT_RANGES["pedestal_height"]
