@@ -423,7 +423,8 @@ def test_synthetic_catalogue_sizes():
 
 def test_random_kit_options_keep_the_default_stream_and_do_what_they_say():
     """With its defaults random_kit draws the kits stored for the benchmark (the first before torque_share and
-    pedestals existed, the second in session 17); torque_share sets which kits check torque; pedestals lifts made-up mounts, and only them."""
+    pedestals existed, the second in session 17); torque_share sets which kits check torque; pedestals lifts made-up
+    mounts, and only them."""
     from pathlib import Path
     from modsyn.synthetic import KIT_RANGES, MOUNTS, random_kit
     for seed in (9001, 9002):
