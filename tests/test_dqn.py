@@ -554,6 +554,50 @@ def test_fine_tuning_the_paper_network_keeps_its_form_and_its_catalogue(tmp_path
                         obstacles="centres")
 
 
+def test_near_misses_enter_the_buffer_each_robot_at_each_target_with_its_own_verdict(tmp_path, hebi11, monkeypatch):
+    """`search_every`: the robots a search with the network evaluates on a task of several targets (as many as the
+    search counts) enter the replay buffer after the batch's own episodes, each at each target, labelled by whether
+    it reaches that target alone: a fresh evaluator agrees with every label, and pinocchio's FK of its answer puts the
+    tool within the task's tolerances wherever the label says reached."""
+    calls = []
+
+    def spy(task, ms, *args):
+        robots = searched(task, ms, *args)
+        calls.append((task, ms, robots))
+        return robots
+    searched = env.searched_robots
+    monkeypatch.setattr(env, "searched_robots", spy)
+    out = tmp_path / "run"
+    dqn_train.train(hebi11, out, episodes=32, progress=False, init="hebi-11", episodes_per_batch=32,
+                    validation_pairs=[(hebi11, TASK)], validation_evaluations=2, search_every=1, search_evaluations=6)
+    (task, ms, robots), = calls
+    assert ms is hebi11 and len(task.targets) == 10 and 0 < len(robots) <= 6
+    assert all(a.complete for a in robots) and len(set(robots)) == len(robots)
+    n = len(robots) * len(task.targets)
+    assert json.loads((out / "last.json").read_text())["stats"]["near_misses"] == n
+    buf = np.load(out / "buffer.npz")
+    rows = range(len(buf["lengths"]) - n, len(buf["lengths"]))  # the last rows: the batch's near misses
+    fresh = dqn_train.LocalEvaluator(registry(), 0)
+    singles = [(a, task.with_targets([t])) for a in robots for t in task.targets]
+    verdicts = fresh([(a, single, False) for a, single in singles])
+    for row, (a, single), (reached, q) in zip(rows, singles, verdicts):
+        assert tuple(buf["seqs"][row, :buf["lengths"][row]]) == a.indices
+        np.testing.assert_array_equal(buf["targets"][row], single.target_array[0].astype(np.float32))
+        assert buf["reach"][row] == float(reached)
+        if reached:
+            robot = Robot(a).for_task(single)
+            assert single.within(single.targets[0].errors(robot.fk(q)))
+    assert 0 < sum(r for r, _ in verdicts) < n  # both kinds of episode
+
+    # the robots are the search's: as many as it counts, for the same search outside training
+    h = registry().heuristic("dqn", weights="hebi-11")
+    stack = dqn_train.evaluator_stack(registry(), 0, False)
+    result = search(TASK, hebi11, registry().searcher("best-first"), stack, h, Budget(None, 5))
+    again = searched(TASK, hebi11, registry().searcher("best-first"), dqn_train.evaluator_stack(registry(), 0, False),
+                     h, 5)
+    assert len(again) == result.evaluations > 0
+
+
 def test_warm_start_from_the_universal_network_keeps_its_inputs(tmp_path, hebi11):
     """`modsyn train --set X --init universal` with no other option: the run takes the network's input forms (its
     reach and kinematics inputs), its search (dives, how targets combine) and its cost scale, starts from its

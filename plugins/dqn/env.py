@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from modsyn.occupancy import CLEARANCE_DIRECTIONS, clearance, encoding_of, share_encodings
+from modsyn.search import Budget, search
 from modsyn.task import Box, Grid, Target, Task, random_axis, random_task
 from modsyn.workcell import FAMILIES, generate_workcell
 
@@ -158,6 +159,16 @@ def episode_task(rng, n_obstacles: int, cfg, pool: WorkcellPool | None = None, w
     return share_encodings(task, Task(task.targets, task.grid, task.boxes, spheres=task.spheres,
                                       cylinders=task.cylinders, w_joints=cfg.w_joints, w_mass=cfg.w_mass,
                                       restarts=cfg.ik_restarts))
+
+
+def searched_robots(task: Task, module_set, searcher, stack, heuristic, evaluations: int) -> list:
+    """The complete robots a search evaluates on `task` within `evaluations` (not stopping at the first feasible
+    one): the near misses of a search guided by the network, which episodes of random and relabelled robots rarely
+    hold (docs/any-kit.md, "Where the time to first goes")."""
+    seen: dict = {}
+    search(task, module_set, searcher, stack, heuristic, Budget(None, evaluations),
+           on_progress=lambda ctx: seen.update(ctx.cache))
+    return list(seen)
 
 
 # -- replay ---------------------------------------------------------------------------------------------------------

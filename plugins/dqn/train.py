@@ -34,7 +34,7 @@ from modsyn.registry import registry
 from modsyn.robot import Robot
 from modsyn.search import Budget, search
 from modsyn.synthetic import TORQUE_SHARE, random_kit
-from modsyn.task import random_task
+from modsyn.task import Task, random_task
 
 from . import env
 from .features import KitArrays, masks
@@ -76,6 +76,10 @@ class Config:
     her: bool = True
     lower_bound: bool = False        # targets at least the return the stored episode got (see step 4)
     fk_targets: int = 2              # FK-augmented targets per finished robot
+    search_every: int = 0            # every k-th batch also stores the robots a search with the current network
+                                     # evaluates on a task of `validation_targets` targets, each robot at each target
+                                     # an episode labelled by evaluating it there (its near misses; 0: never)
+    search_evaluations: int = 30     # ... that search's evaluation budget
     w_joints: float = 0.025
     w_mass: float = 0.1
     cost_cap: float | None = None    # a kit's costs are scaled so its costliest robot costs at most this (features.
@@ -400,6 +404,32 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             checkpoint(out / "validated" / f"{stats['episodes']}.pt")
         return record
 
+    def near_misses(ms, slot, table, n_obstacles):
+        # a search with the current network on one of the batch's kits; each robot it evaluated, at each target of
+        # the task, becomes an episode whose terminal reward is whether the robot reaches that target alone (the
+        # episodes' IK, not the search's)
+        drawn = random_task(rng, cfg.validation_targets, n_obstacles)
+        task = Task(drawn.targets, drawn.grid, w_joints=cfg.w_joints, w_mass=cfg.w_mass, restarts=cfg.ik_restarts)
+        torque = "torque" in ms.checks
+        net.eval()
+        robots = env.searched_robots(task, ms, reg.searcher("best-first", probe=False, dives=cfg.validation_dives),
+                                     evaluator_stack(reg, cfg.seed, torque),
+                                     DQNHeuristic.with_network(net, config_blob), cfg.search_evaluations)
+        net.train()
+        singles = [(a, task.with_targets([t])) for a in robots for t in task.targets]
+        if not singles:
+            return
+        results = evaluate([(a, t, torque) for a, t in singles])
+        geometry = [None] * len(singles)
+        if any(form):
+            geometry = env.episode_geometry(store.gather(np.full(len(singles), slot)),
+                                            np.repeat(table[None], len(singles), 0) if cfg.reach else None,
+                                            [a.indices for a, _ in singles], [t.target_array[0] for _, t in singles],
+                                            cfg.n_max, form)
+        for (a, t), (feasible, _), g in zip(singles, results, geometry):
+            buffer.add(slot, a.indices, t, float(feasible), g)
+        stats["near_misses"] = stats.get("near_misses", 0) + len(singles)
+
     log_path = out / "log.csv"
     header = ["episodes", "seconds", "episodes_per_s", "mean_return", "reach_rate", "loss", "temperature", "scale",
               "buffer", "val_found", "val_evaluations_to_first", "val_seconds_to_first"]
@@ -477,6 +507,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                                             cfg.n_max, form)
         for (k, task, terminal), g in zip(episodes, geometry):
             buffer.add(kit_slots[k], seqs[k], task, terminal, g)
+        if cfg.search_every and (stats["episodes"] // cfg.episodes_per_batch) % cfg.search_every == 0:
+            near_misses(batch_sets[0], slots[0], kit_table[0], n_obstacles)
         stats["episodes"] += len(seqs)
         bar.update(len(seqs))
 
