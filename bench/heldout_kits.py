@@ -30,7 +30,6 @@ from modsyn.synthetic import random_kit
 
 FOLDER = Path(__file__).parent / "catalogues"
 DEV_FOLDER = Path(__file__).parent / "dev_catalogues"
-HELDOUT_SEED = 9001
 HELDOUT_SEEDS = (9001, 9002)
 
 
@@ -96,7 +95,7 @@ def handmade_dev_b() -> ModuleSet:
     ], description="hand-written development kit, never benchmarked (bench/heldout_kits.py)", checks=("torque",))
 
 
-def heldout_kit(seed: int = HELDOUT_SEED) -> ModuleSet:
+def heldout_kit(seed: int = HELDOUT_SEEDS[0]) -> ModuleSet:
     return random_kit(np.random.default_rng(seed), f"kit-heldout-{seed}")
 
 

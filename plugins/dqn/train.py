@@ -30,6 +30,7 @@ from modsyn.arrangement import Arrangement
 from modsyn.bounds import Completions
 from modsyn.evaluation import EvaluatorStack
 from modsyn.files import atomic_write, json_text
+from modsyn.occupancy import encoding_of, share_encodings
 from modsyn.registry import registry
 from modsyn.robot import Robot
 from modsyn.search import Budget, search
@@ -406,17 +407,19 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
     def near_misses(ms, slot, table, n_obstacles):
         # a search with the current network on one of the batch's kits; each robot it evaluated, at each target of
-        # the task, becomes an episode whose terminal reward is whether the robot reaches that target alone (the
-        # episodes' IK, not the search's)
+        # the task, becomes an episode whose terminal reward is whether the robot reaches that target alone. Each is
+        # evaluated again there: the search's verdicts stop at the first target missed, so they label few targets
         drawn = random_task(rng, cfg.validation_targets, n_obstacles)
         task = Task(drawn.targets, drawn.grid, w_joints=cfg.w_joints, w_mass=cfg.w_mass, restarts=cfg.ik_restarts)
+        encoding_of(task, kind=buffer.encoding)  # one scene: encoded once, shared by its single-target tasks
+        alone = [share_encodings(task, task.with_targets([t])) for t in task.targets]
         torque = "torque" in ms.checks
         net.eval()
         robots = env.searched_robots(task, ms, reg.searcher("best-first", probe=False, dives=cfg.validation_dives),
                                      evaluator_stack(reg, cfg.seed, torque),
                                      DQNHeuristic.with_network(net, config_blob), cfg.search_evaluations)
         net.train()
-        singles = [(a, task.with_targets([t])) for a in robots for t in task.targets]
+        singles = [(a, t) for a in robots for t in alone]
         if not singles:
             return
         results = evaluate([(a, t, torque) for a, t in singles])
