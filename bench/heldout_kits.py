@@ -8,13 +8,18 @@
   (1.4 kg, 60 Nm, +-2.8 rad, 8 cm tall) and a light wrist actuator (0.45 kg, 9 Nm, +-2.0 rad); round links of 0.30,
   0.45 and 0.60 m with an 8 cm offset, one of them turned by -pi/2; a 90 degree elbow; a 0.35 kg gripper 0.12 m long.
   Torque limits checked.
+- `handmade-c.json` (session 18): a second hand-written benchmark kit, written before any run on it (handmade-6dof's
+  50 protocol sets hold 2 proven infeasible, so 48/50 there is out of any method's reach): a floor plate and a
+  0.25 m column; three actuators (2.0 kg 80 Nm +-3.0 rad, 0.9 kg 30 Nm +-2.6 rad, 0.35 kg 6 Nm +-3.1 rad); light
+  tubes (0.5 kg/m) of 0.25, 0.40 (turned by +pi/2) and 0.55 m with a 4 cm offset; a 90 degree knuckle and a 45 degree
+  bracket; a 0.2 kg suction cup 0.08 m long and a 0.6 kg spindle 0.18 m long. Torque limits checked.
 - `../dev_catalogues/handmade-dev-b.json`: a second hand-written kit, for development only (choosing among training
   checkpoints, so that no checkpoint is picked on a benchmark catalogue); never in a benchmark table. A 5 cm floor
   flange and a mount tilted by 45 degrees; three actuators (40, 20 and 5 Nm); square bars of 0.20 m (twisted by
   +pi/2), 0.35 m and 0.50 m with a 5 cm offset; a straight spacer (6 cm sideways, no turn) and a right-angle bracket;
   a 0.20 m probe. Torque limits checked.
 
-`python bench/heldout_kits.py` rewrites the three files; the same code always gives the same catalogues.
+`python bench/heldout_kits.py` rewrites the files; the same code always gives the same catalogues.
 """
 from __future__ import annotations
 
@@ -95,13 +100,31 @@ def handmade_dev_b() -> ModuleSet:
     ], description="hand-written development kit, never benchmarked (bench/heldout_kits.py)", checks=("torque",))
 
 
+def handmade_c() -> ModuleSet:
+    plate = Module("floor-plate", "base", (), hebi.MOUNT, Origin((0, 0, 0.02)), description="2 cm floor plate")
+    column = Module("column-0.25", "base", (), hebi.MOUNT, Origin((0, 0, 0.25)), description="0.25 m column")
+    return ModuleSet("handmade-c", [
+        plate, column,
+        _actuator("hip-80", 2.0, 80.0, 3.0, 0.10, 0.13),
+        _actuator("elbow-30", 0.9, 30.0, 2.6, 0.07, 0.09),
+        _actuator("wrist-6", 0.35, 6.0, 3.1, 0.04, 0.05),
+        _link("tube-0.25", 0.25, 0.0, 0.04, 0.02, 0.5),
+        _link("tube-0.40-turned", 0.40, math.pi / 2, 0.04, 0.02, 0.5),
+        _link("tube-0.55", 0.55, 0.0, 0.04, 0.02, 0.5),
+        _bracket("knuckle-90", (0, 0.05, 0.06), (-math.pi / 2, 0, 0), 0.2, "90 degree knuckle"),
+        _bracket("bracket-45", (0, 0.04, 0.05), (-math.pi / 4, 0, 0), 0.15, "45 degree bracket"),
+        hebi.tool("suction-cup", 0.2, 0.08, 0.02),
+        hebi.tool("spindle", 0.6, 0.18, 0.03),
+    ], description="second hand-written benchmark kit unlike hebi-11 (bench/heldout_kits.py)", checks=("torque",))
+
+
 def heldout_kit(seed: int = HELDOUT_SEEDS[0]) -> ModuleSet:
     return random_kit(np.random.default_rng(seed), f"kit-heldout-{seed}")
 
 
 if __name__ == "__main__":
     kits = [(FOLDER, heldout_kit(seed)) for seed in HELDOUT_SEEDS]
-    for folder, ms in (*kits, (FOLDER, handmade()), (DEV_FOLDER, handmade_dev_b())):
+    for folder, ms in (*kits, (FOLDER, handmade()), (FOLDER, handmade_c()), (DEV_FOLDER, handmade_dev_b())):
         folder.mkdir(exist_ok=True)
         ms.save(folder / f"{ms.name}.json")
         print(folder / f"{ms.name}.json", len(ms), "modules:", ", ".join(ms.names), "checks:", ms.checks)
