@@ -258,6 +258,20 @@ class AsksProbe(Protocol):
 
 
 @runtime_checkable
+class Portfolio(Protocol):
+    """A heuristic made of several estimates (e.g. networks trained differently) that best-first's dives take turns
+    with, each in an open set of its own (`best-first`'s `Turns`). Its `score` is what the members agree on (their
+    mean), for every other use."""
+
+    def members(self, module_set: "ModuleSet", task: "Task") -> int: ...
+
+    def score_member(self, parent: "Arrangement", children: "list[Arrangement]", task: "Task",
+                     member: int) -> "np.ndarray":
+        """h of each child by member `member` (0 .. members - 1)."""
+        ...
+
+
+@runtime_checkable
 class BatchEvaluator(Protocol):
     """An evaluator that evaluates several (robot, task) pairs in one batched computation."""
 

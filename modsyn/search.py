@@ -22,7 +22,7 @@ import numpy as np
 from . import taskfile
 from .arrangement import Arrangement
 from .evaluation import Evaluation, EvaluatorStack
-from .interfaces import Prepares
+from .interfaces import Portfolio, Prepares
 from .moduleset import ModuleSet
 from .task import Task
 
@@ -174,11 +174,20 @@ class SearchContext:
             self.best_infeasible = ev
         return ev
 
-    def score(self, parent: Arrangement, children: list[Arrangement]) -> np.ndarray:
+    def score(self, parent: Arrangement, children: list[Arrangement], member: int | None = None) -> np.ndarray:
+        """h of each child; with `member`, that member's of a `Portfolio` heuristic."""
         if self.out_of_budget():
             raise BudgetExhausted
         self.heuristic_calls += 1
+        if member is not None:
+            return np.asarray(self.heuristic.score_member(parent, children, self.task, member), dtype=float)
         return np.asarray(self.heuristic.score(parent, children, self.task), dtype=float)
+
+    def members(self) -> int:
+        """How many estimates the heuristic holds (`Portfolio`; 1 for any other heuristic)."""
+        if isinstance(self.heuristic, Portfolio):
+            return int(self.heuristic.members(self.module_set, self.task))
+        return 1
 
 
 @dataclass

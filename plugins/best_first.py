@@ -57,8 +57,9 @@ class Frontier:
     """The heuristic-ordered open set, with the bound of every open node kept beside it (lazily deleted)."""
 
     def __init__(self, ctx, pruner: Pruner, prune: bool, counts: dict, probe: bool = False, dives: bool = False,
-                 explore: int = 0):
+                 explore: int = 0, member: int | None = None):
         self.ctx, self.pruner, self.prune, self.counts, self.dives = ctx, pruner, prune, counts, dives
+        self.member = member  # order by this member of a `Portfolio` heuristic (None: by its `score`)
         # `explore` k: every k-th dive starts from the best open node of one depth, the depths taken in turn, so a
         # heuristic that rates one branch above every other cannot keep all dives in it. `levels` holds the heap's
         # entries again by depth; an entry taken from one is left in the other and skipped there (it is closed)
@@ -141,7 +142,7 @@ class Frontier:
             kids.append(child)
             bounds.append(b)
         if kids:
-            h = self.ctx.score(node, kids)
+            h = self.ctx.score(node, kids, self.member)
             entries = [(-float(value), next(self.order), child, b) for child, value, b in zip(kids, h, bounds)]
             if probing:
                 self.next = min(entries, key=lambda e: e[:2])
@@ -153,6 +154,31 @@ class Frontier:
                 heapq.heappush(self.bounds, (e[3], e[1]))
         self.closed.add(order)
         return None
+
+
+class Turns:
+    """The open sets of a `Portfolio` heuristic's K members, one each, taking turns by evaluation: member k's dives
+    go on until one evaluates a robot not evaluated before, then member k + 1's. Each open set covers the whole tree
+    alone, so robots evaluated by one are answered to the others from the cache, uncounted, and the highest of the
+    K least bounds is certified. Robots to the first of each set grow by at most K times its member's alone, so one
+    estimate that rates a barren branch above all others costs K times the best member's robots, not the budget."""
+
+    def __init__(self, ctx, frontiers: list[Frontier]):
+        self.ctx, self.frontiers, self.turn = ctx, frontiers, 0
+
+    def lower_bound(self) -> float:
+        return max(f.lower_bound() for f in self.frontiers)
+
+    def __bool__(self) -> bool:
+        return all(self.frontiers)  # one exhausted open set: every robot is evaluated or ruled out
+
+    def step(self):
+        before = self.ctx.evaluations
+        try:
+            return self.frontiers[self.turn].step()
+        finally:
+            if self.ctx.evaluations > before:
+                self.turn = (self.turn + 1) % len(self.frontiers)
 
 
 class Sweep:
@@ -268,9 +294,14 @@ class BestFirst(Configurable):
         return isinstance(ctx.heuristic, AsksProbe) and bool(getattr(ctx.heuristic, f"wants_{what}")(ctx.module_set,
                                                                                                    ctx.task))
 
-    def _frontier(self, ctx, pruner, prune, counts) -> "Frontier":
+    def _frontier(self, ctx, pruner, prune, counts, probe: bool | None = None) -> "Frontier | Turns":
+        """The open set: with dives and a `Portfolio` heuristic of several members, one per member taking turns."""
         dives = self._asks(ctx, "dives")
-        return Frontier(ctx, pruner, prune, counts, dives or self._asks(ctx, "probe"), dives, self.explore)
+        probe = dives or self._asks(ctx, "probe") if probe is None else probe
+        k = ctx.members() if dives else 1
+        if k > 1:
+            return Turns(ctx, [Frontier(ctx, pruner, prune, counts, probe, dives, self.explore, m) for m in range(k)])
+        return Frontier(ctx, pruner, prune, counts, probe, dives, self.explore)
 
     def run(self, ctx):
         pruner, counts = self._setup(ctx)
@@ -353,8 +384,8 @@ class Anytime(BestFirst):
                     queue = rank(ctx, neighbours(centre.arrangement, pruner, ctx, 1))[::-1]  # best last
                     ctx.stats["neighbourhoods"] += 1
                 if self.restart and "frontier" in self.improve:
-                    dives = self._asks(ctx, "dives")  # dives order every open set; the probe is the first one's
-                    frontier[0] = Frontier(ctx, pruner, True, counts, dives, dives, self.explore)
+                    # dives order every open set; the probe is the first one's
+                    frontier[0] = self._frontier(ctx, pruner, True, counts, probe=self._asks(ctx, "dives"))
                     ctx.stats["restarts"] += 1
             while queue and (queue[-1] in ctx.cache or ctx.task.cost(queue[-1]) >= c_star - TOL):
                 queue.pop()

@@ -111,6 +111,7 @@ def test_a_catalogue_without_a_network_of_its_own_is_searched_with_the_universal
     assert (d["searcher"], d["heuristic"]) == ("anytime", "dqn")
     assert d["plugins"]["heuristic"]["weights"] == "universal"  # the record says which network made it
     assert Path(d["plugins"]["heuristic"]["file"]).name == "universal.pt"
+    assert d["plugins"]["heuristic"]["members"] == ["universal-near-misses"]  # ... and the portfolio's other one
     assert "dqn [weights universal]" in res.stderr
     res = run("search", task, "--set", "hebi-11", "--max-evaluations", 1, "--no-pictures", "--out", tmp_path / "own")
     assert res.exit_code == 0, res.output

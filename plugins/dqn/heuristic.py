@@ -35,6 +35,12 @@ catalogue may ship two networks of its own, one per kind of scene (`scene_of`): 
 scenes, the paper's, and `NAME-workcells` for tasks with obstacle shapes of their own (shelves, tables, bins, walls,
 CoBRA's boxes: docs/workcells.md), fine-tuned from the first on a mix of both. Each is the better one on its kind
 (BENCHMARKS.md, "Workcells"), so a task gets the network of its kind; `weights=` overrides the choice.
+A weights file may name `members` (checkpoints beside it): a portfolio (`modsyn.interfaces.Portfolio`). With dives
+its networks take turns by evaluation, each in an open set of its own (best-first's `Turns`), so where one network
+rates a barren branch above all others the other still finds the robot, at no more than twice its own robots; its
+`score` elsewhere is the networks' mean. The shipped `universal` file is one: session 11's network, then
+`universal-near-misses`, its fine-tune on the search's near misses (docs/any-kit.md, "A portfolio"). Training from it
+(`--init universal`) starts from its first network.
 A universal network trained with `clearance` also reads each target's free lengths to the obstacles around it
 (`modsyn.occupancy.clearance`, computed once per task in the base's frame). Full-pose targets are seen by their
 position and tool axis (the z axis of their orientation): no network has been trained on orientations yet.
@@ -112,6 +118,7 @@ class LoadedNetwork:
             if not isinstance(value, bool):  # a checkpoint file's field, so refused by name
                 raise ValueError(f"{name} {value!r} is not true or false")
         self.probe, self.dives = probe, dives
+        self.others: list[LoadedNetwork] = []  # a portfolio's further networks (the file's `members`)
         # (task, parameter versions, targets, grid features, frozen head, targets in the base frame as numpy, gravity
         # in the base frame, the targets' clearance) of the last task scored
         self._task = None
@@ -202,6 +209,35 @@ class LoadedNetwork:
             return q.numpy()
 
 
+def member_paths(path: Path) -> list[Path]:
+    """The checkpoints a weights file names as its `members` (a portfolio, `Portfolio`): names of checkpoints in
+    its own folder, so a file can point nowhere else."""
+    meta = Path(path).with_suffix(".json")
+    try:
+        record = json.loads(meta.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{meta}: not a modsyn checkpoint configuration ({e})") from None
+    names = record.get("members", []) if isinstance(record, dict) else []
+    if not isinstance(names, list) or not all(isinstance(n, str) and n and Path(n).name == n and n not in (".", "..")
+                                              for n in names):
+        raise ValueError(f"{path}: members must be a list of checkpoint names in the same folder, got {names!r}")
+    paths = [Path(path).parent / (n if n.endswith(".pt") else f"{n}.pt") for n in names]
+    for p in paths:
+        if not p.exists():
+            raise ValueError(f"{path}: member {p.name} is missing (looked in {p.parent})")
+    return paths
+
+
+def _loaded(path: Path, module_set, member_of: Path | None = None) -> LoadedNetwork:
+    net, record = load_network(path)
+    if member_of is not None and record.get("members"):
+        raise ValueError(f"{member_of}: member {path.name} has members of its own (a portfolio is one level deep)")
+    try:
+        return LoadedNetwork(net, record["config"], module_set, record.get("probe", False), record.get("dives", False))
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
 def final_cost(child, task) -> float:
     """A lower bound on the cost of the robot `child` ends in: its own cost and its cheapest completion's."""
     if child.complete:
@@ -280,12 +316,9 @@ class DQNHeuristic(Configurable):
             self._nets[key] = LoadedNetwork(*self._in_memory, module_set)
         if key not in self._nets:
             path = self.weights_for(module_set, task)
-            net, record = load_network(path)
-            try:
-                self._nets[key] = LoadedNetwork(net, record["config"], module_set, record.get("probe", False),
-                                                record.get("dives", False))
-            except ValueError as e:
-                raise ValueError(f"{path}: {e}") from None
+            loaded = _loaded(path, module_set)
+            loaded.others = [_loaded(p, module_set, path) for p in member_paths(path)]
+            self._nets[key] = loaded
         return self._nets[key]
 
     def prepare(self, module_set, task) -> None:
@@ -296,7 +329,8 @@ class DQNHeuristic(Configurable):
         if self._in_memory is not None:
             return {"weights": "in memory"}
         path = self.weights_for(module_set, task)
-        return {"weights": path.stem, "file": str(path)}
+        members = member_paths(path)
+        return {"weights": path.stem, "file": str(path), **({"members": [p.stem for p in members]} if members else {})}
 
     def q_values(self, arrangement, task) -> np.ndarray:
         return self.network(arrangement.module_set, task).q_values(arrangement, task)
@@ -309,8 +343,21 @@ class DQNHeuristic(Configurable):
         """`AsksProbe`: what the network's file says (`dives`; off where it says nothing)."""
         return self.network(module_set, task).dives
 
-    def score(self, parent, children, task) -> np.ndarray:
+    def members(self, module_set, task) -> int:
+        """`Portfolio`: the networks whose turns best-first's dives take (1 + the file's `members`)."""
+        return 1 + len(self.network(module_set, task).others)
+
+    def score_member(self, parent, children, task, member: int) -> np.ndarray:
+        """`Portfolio`: h of each child by network `member` of the file (0: itself, then its `members`)."""
         loaded = self.network(parent.module_set, task)
+        return self._h((loaded, *loaded.others)[member], parent, children, task)
+
+    def score(self, parent, children, task) -> np.ndarray:
+        """h of each child; for a file with `members`, the mean of its networks' h (what they agree on)."""
+        loaded = self.network(parent.module_set, task)
+        return np.mean([self._h(net, parent, children, task) for net in (loaded, *loaded.others)], axis=0)
+
+    def _h(self, loaded, parent, children, task) -> np.ndarray:
         q = loaded.q_values(parent, task, mask=False)  # one batched forward pass serves every child
         q = q.sum(axis=0) if (self.combine or loaded.combine) == "sum" else len(q) * q.min(axis=0)
         per_cost = len(task.targets) * loaded.cost_scale  # N costs, in the network's units
