@@ -260,14 +260,16 @@ class AsksProbe(Protocol):
 @runtime_checkable
 class Portfolio(Protocol):
     """A heuristic made of several estimates (e.g. networks trained differently) that best-first's dives take turns
-    with, each in an open set of its own (`best-first`'s `Turns`). Its `score` is what the members agree on (their
-    mean), for every other use."""
+    with, each in an open set of its own (`best-first`'s `Turns`), in the shares `turns` gives. Its `score` is what
+    the members agree on (their mean), for every other use."""
 
-    def members(self, module_set: "ModuleSet", task: "Task") -> int: ...
+    def turns(self, module_set: "ModuleSet", task: "Task") -> "tuple[int, ...]":
+        """Evaluations each member takes per cycle, member 0 first; one entry per member."""
+        ...
 
     def score_member(self, parent: "Arrangement", children: "list[Arrangement]", task: "Task",
                      member: int) -> "np.ndarray":
-        """h of each child by member `member` (0 .. members - 1)."""
+        """h of each child by member `member` (0 .. len(turns) - 1)."""
         ...
 
 

@@ -183,11 +183,11 @@ class SearchContext:
             return np.asarray(self.heuristic.score_member(parent, children, self.task, member), dtype=float)
         return np.asarray(self.heuristic.score(parent, children, self.task), dtype=float)
 
-    def members(self) -> int:
-        """How many estimates the heuristic holds (`Portfolio`; 1 for any other heuristic)."""
+    def turns(self) -> tuple[int, ...]:
+        """Evaluations per cycle of each member of the heuristic (`Portfolio`; (1,) for any other heuristic)."""
         if isinstance(self.heuristic, Portfolio):
-            return int(self.heuristic.members(self.module_set, self.task))
-        return 1
+            return tuple(int(n) for n in self.heuristic.turns(self.module_set, self.task))
+        return (1,)
 
 
 @dataclass

@@ -157,14 +157,17 @@ class Frontier:
 
 
 class Turns:
-    """The open sets of a `Portfolio` heuristic's K members, one each, taking turns by evaluation: member k's dives
-    go on until one evaluates a robot not evaluated before, then member k + 1's. Each open set covers the whole tree
-    alone, so robots evaluated by one are answered to the others from the cache, uncounted, and the highest of the
-    K least bounds is certified. Robots to the first of each set grow by at most K times its member's alone, so one
-    estimate that rates a barren branch above all others costs K times the best member's robots, not the budget."""
+    """The open sets of a `Portfolio` heuristic's members, one each, taking turns by evaluation: member k's dives go
+    on until one evaluates a robot not evaluated before, then the next member's, each member taking `shares[k]`
+    such turns per cycle (member 0 first). Each open set covers the whole tree alone, so robots evaluated by one are
+    answered to the others from the cache, uncounted, and the highest of the least bounds is certified. Robots to
+    the first grow to at most sum(shares) / shares[k] times member k's alone, so an estimate that rates a barren
+    branch above all others costs a bounded multiple of a better member's robots, not the budget."""
 
-    def __init__(self, ctx, frontiers: list[Frontier]):
-        self.ctx, self.frontiers, self.turn = ctx, frontiers, 0
+    def __init__(self, ctx, frontiers: list[Frontier], shares):
+        self.ctx, self.frontiers = ctx, frontiers
+        self.order = [k for k, n in enumerate(shares) for _ in range(n)]
+        self.turn = 0  # index into `order`
 
     def lower_bound(self) -> float:
         return max(f.lower_bound() for f in self.frontiers)
@@ -175,10 +178,10 @@ class Turns:
     def step(self):
         before = self.ctx.evaluations
         try:
-            return self.frontiers[self.turn].step()
+            return self.frontiers[self.order[self.turn]].step()
         finally:
             if self.ctx.evaluations > before:
-                self.turn = (self.turn + 1) % len(self.frontiers)
+                self.turn = (self.turn + 1) % len(self.order)
 
 
 class Sweep:
@@ -298,9 +301,10 @@ class BestFirst(Configurable):
         """The open set: with dives and a `Portfolio` heuristic of several members, one per member taking turns."""
         dives = self._asks(ctx, "dives")
         probe = dives or self._asks(ctx, "probe") if probe is None else probe
-        k = ctx.members() if dives else 1
-        if k > 1:
-            return Turns(ctx, [Frontier(ctx, pruner, prune, counts, probe, dives, self.explore, m) for m in range(k)])
+        shares = ctx.turns() if dives else (1,)
+        if len(shares) > 1:
+            return Turns(ctx, [Frontier(ctx, pruner, prune, counts, probe, dives, self.explore, m)
+                               for m in range(len(shares))], shares)
         return Frontier(ctx, pruner, prune, counts, probe, dives, self.explore)
 
     def run(self, ctx):

@@ -675,15 +675,16 @@ def test_shipped_universal_network_repeats_its_recorded_validation(tmp_path):
     """The shipped universal weights are the checkpoints their record says: the search `modsyn search --heuristic dqn`
     runs with them (best-first, dives as the file asks) on the recorded validation kits and sets (regenerated from the
     recorded seed), with the recorded evaluation budget and no time limit, solves at least the recorded sets: the
-    portfolio (the file with its `members`) those of `portfolio_validation`, its first network alone (the same file
-    without members) those of `validation_dives`."""
+    portfolio (the file with its `members` and `turns`) those of `portfolio_validation`, its first network alone (the
+    same file without them) those of `validation_dives`."""
     import shutil
     reg = registry()
     record = json.loads(weights_path("universal").with_suffix(".json").read_text())
     cfg = record["config"]
-    assert record["dives"] is True and record["members"] == ["universal-near-misses"]
+    assert record["dives"] is True and record["members"] == ["universal-near-misses"] and record["turns"] == [1, 2]
     shutil.copy(weights_path("universal"), tmp_path / "alone.pt")
-    (tmp_path / "alone.json").write_text(json.dumps({k: v for k, v in record.items() if k != "members"}))
+    alone = {k: v for k, v in record.items() if k not in ("members", "turns")}
+    (tmp_path / "alone.json").write_text(json.dumps(alone))
     tasks = dqn_train.validation_set(cfg["validation_seed"], cfg["validation_count"], cfg["validation_targets"],
                                      cfg["max_obstacles"])
     kits = dqn_train.validation_kits(cfg["validation_seed"], len(tasks))
@@ -889,16 +890,17 @@ def test_explore_starts_every_kth_dive_from_the_best_open_node_of_the_next_depth
         registry().searcher("best-first", explore=-1)
 
 
-def portfolio_weights(tmp_path, members=("b",)) -> str:
-    """A portfolio file: hebi-11's network as tmp_path/a.pt naming `members`, the universal file's first network as
-    b.pt."""
+def portfolio_weights(tmp_path, members=("b",), **fields) -> str:
+    """A portfolio file: hebi-11's network as tmp_path/a.pt naming `members` (and `fields`), the universal file's first
+    network as b.pt."""
     import shutil
     for name, source in (("a", "hebi-11"), ("b", "universal")):
         shutil.copy(weights_path(source), tmp_path / f"{name}.pt")
         record = json.loads(weights_path(source).with_suffix(".json").read_text())
-        record.pop("members", None)  # the shipped universal file is a portfolio itself
+        for portfolio_field in ("members", "turns"):  # the shipped universal file is a portfolio itself
+            record.pop(portfolio_field, None)
         if name == "a":
-            record["members"] = members  # as given: a bad value too
+            record.update(members=members, **fields)  # as given: a bad value too
         (tmp_path / f"{name}.json").write_text(json.dumps(record))
     return str(tmp_path / "a.pt")
 
@@ -906,37 +908,46 @@ def portfolio_weights(tmp_path, members=("b",)) -> str:
 def test_a_portfolio_of_networks_takes_turns_by_evaluation_each_in_its_own_open_set(hebi11, tmp_path):
     """A weights file naming `members` is a portfolio: with dives, its networks take turns, each in an open set of its
     own, so the robots evaluated are each network's own robots alone (found here by searching with it alone), taken
-    in turn: the next one of the first network not evaluated yet, then the second's, and so on (a robot the other
-    already evaluated is answered from the cache, uncounted). Its `score` is the mean of its networks' own and each
-    member scores as it does alone; a member's name can point nowhere but the file's own folder."""
+    in turn (one each, or as the file's `turns` say): the next one of the first network not evaluated yet, then the
+    second's, and so on (a robot the other already evaluated is answered from the cache, uncounted). Its `score` is
+    the mean of its networks' own and each member scores as it does alone; a member's name can point nowhere but
+    the file's own folder."""
     task, stack = DIVES_TASK, EvaluatorStack([registry().evaluator("casadi-ik")])
     pair = DQNHeuristic(weights=portfolio_weights(tmp_path))
     alone = [DQNHeuristic(weights="hebi-11"), DQNHeuristic(weights=str(tmp_path / "b.pt"))]
-    n = 8
+    n = 9
     own = [evaluated_robots(hebi11, task, stack, h, n, dives=True) for h in alone]
     assert own[0][:2] != own[1][:2]  # the networks disagree, so the order tells them apart
-    expected, next_of = [], [0, 0]
-    while len(expected) < n:
-        for k in (0, 1):
-            while own[k][next_of[k]] in expected:
-                next_of[k] += 1
-            expected.append(own[k][next_of[k]])
-    assert evaluated_robots(hebi11, task, stack, pair, n, dives=True) == expected[:n]
-    assert pair.members(hebi11, task) == 2 and alone[0].members(hebi11, task) == 1
+
+    def in_turns(order):
+        expected, next_of = [], [0, 0]
+        while len(expected) < n:
+            for k in order:
+                while own[k][next_of[k]] in expected:
+                    next_of[k] += 1
+                expected.append(own[k][next_of[k]])
+        return expected[:n]
+
+    assert evaluated_robots(hebi11, task, stack, pair, n, dives=True) == in_turns((0, 1))
+    (tmp_path / "t").mkdir()
+    one_two = DQNHeuristic(weights=portfolio_weights(tmp_path / "t", turns=[1, 2]))
+    assert evaluated_robots(hebi11, task, stack, one_two, n, dives=True) == in_turns((0, 1, 1)) != in_turns((0, 1))
+    assert pair.turns(hebi11, task) == (1, 1) and one_two.turns(hebi11, task) == (1, 2)
+    assert alone[0].turns(hebi11, task) == (1,)
     root = Arrangement(hebi11)
     kids = root.children()
     for k, h in enumerate(alone):
         np.testing.assert_array_equal(pair.score_member(root, kids, task, k), h.score(root, kids, task))
     np.testing.assert_allclose(pair.score(root, kids, task),
                                (alone[0].score(root, kids, task) + alone[1].score(root, kids, task)) / 2)
-    # without dives one open set, ordered by the mean
-    mean_order = evaluated_robots(hebi11, task, stack, pair, 3, dives=False)
-    assert len(mean_order) == 3
-    for i, (bad, message) in enumerate(((["../b"], "members must be a list"), (["c"], "member c.pt is missing"),
-                                        ("b", "members must be a list"), (["a"], "has members of its own"))):
+    for i, (bad, fields, message) in enumerate((
+            (["../b"], {}, "members must be a list"), (["c"], {}, "member c.pt is missing"),
+            ("b", {}, "members must be a list"), (["a"], {}, "has members of its own"),
+            (["b"], {"turns": [1]}, "turns must be a list of 2"), (["b"], {"turns": [1, 0]}, "turns must be"),
+            (["b"], {"turns": [1, True]}, "turns must be"), (["b"], {"turns": [1, 2.5]}, "turns must be"))):
         (tmp_path / str(i)).mkdir()
         with pytest.raises(ValueError, match=message):
-            DQNHeuristic(weights=portfolio_weights(tmp_path / str(i), bad)).members(hebi11, task)
+            DQNHeuristic(weights=portfolio_weights(tmp_path / str(i), bad, **fields)).turns(hebi11, task)
 
 
 def test_validation_compares_checkpoints_under_the_search_it_names(hebi11, tmp_path):

@@ -36,11 +36,12 @@ scenes, the paper's, and `NAME-workcells` for tasks with obstacle shapes of thei
 CoBRA's boxes: docs/workcells.md), fine-tuned from the first on a mix of both. Each is the better one on its kind
 (BENCHMARKS.md, "Workcells"), so a task gets the network of its kind; `weights=` overrides the choice.
 A weights file may name `members` (checkpoints beside it): a portfolio (`modsyn.interfaces.Portfolio`). With dives
-its networks take turns by evaluation, each in an open set of its own (best-first's `Turns`), so where one network
-rates a barren branch above all others the other still finds the robot, at no more than twice its own robots; its
-`score` elsewhere is the networks' mean. The shipped `universal` file is one: session 11's network, then
-`universal-near-misses`, its fine-tune on the search's near misses (docs/any-kit.md, "A portfolio"). Training from it
-(`--init universal`) starts from its first network.
+its networks take turns by evaluation (`turns`: how many each per cycle, one each by default), each in an open set
+of its own (best-first's `Turns`), so where one network rates a barren branch above all others another still finds
+the robot, at a bounded multiple of its own robots; its `score` elsewhere is the networks' mean. The shipped
+`universal` file is one: session 11's network, then `universal-near-misses`, its fine-tune on the search's near
+misses, with two turns in three (docs/any-kit.md, "A portfolio"). Training from it (`--init universal`) starts from
+its first network.
 A universal network trained with `clearance` also reads each target's free lengths to the obstacles around it
 (`modsyn.occupancy.clearance`, computed once per task in the base's frame). Full-pose targets are seen by their
 position and tool axis (the z axis of their orientation): no network has been trained on orientations yet.
@@ -118,7 +119,8 @@ class LoadedNetwork:
             if not isinstance(value, bool):  # a checkpoint file's field, so refused by name
                 raise ValueError(f"{name} {value!r} is not true or false")
         self.probe, self.dives = probe, dives
-        self.others: list[LoadedNetwork] = []  # a portfolio's further networks (the file's `members`)
+        self.others: list[LoadedNetwork] = []  # a portfolio's further networks (the file's `members`) ...
+        self.shares: tuple[int, ...] = (1,)  # ... and the turns of each, itself first (the file's `turns`)
         # (task, parameter versions, targets, grid features, frozen head, targets in the base frame as numpy, gravity
         # in the base frame, the targets' clearance) of the last task scored
         self._task = None
@@ -209,15 +211,17 @@ class LoadedNetwork:
             return q.numpy()
 
 
-def member_paths(path: Path) -> list[Path]:
-    """The checkpoints a weights file names as its `members` (a portfolio, `Portfolio`): names of checkpoints in
-    its own folder, so a file can point nowhere else."""
+def portfolio(path: Path) -> tuple[list[Path], tuple[int, ...]]:
+    """The checkpoints a weights file names as its `members` (a portfolio, `Portfolio`), names of checkpoints in its
+    own folder so that a file can point nowhere else, and the file's `turns`: evaluations per cycle of itself and of
+    each member (default one each)."""
     meta = Path(path).with_suffix(".json")
     try:
         record = json.loads(meta.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ValueError(f"{meta}: not a modsyn checkpoint configuration ({e})") from None
-    names = record.get("members", []) if isinstance(record, dict) else []
+    record = record if isinstance(record, dict) else {}
+    names = record.get("members", [])
     if not isinstance(names, list) or not all(isinstance(n, str) and n and Path(n).name == n and n not in (".", "..")
                                               for n in names):
         raise ValueError(f"{path}: members must be a list of checkpoint names in the same folder, got {names!r}")
@@ -225,7 +229,12 @@ def member_paths(path: Path) -> list[Path]:
     for p in paths:
         if not p.exists():
             raise ValueError(f"{path}: member {p.name} is missing (looked in {p.parent})")
-    return paths
+    shares = record.get("turns", [1] * (1 + len(paths)))
+    if not (isinstance(shares, list) and len(shares) == 1 + len(paths)
+            and all(type(n) is int and 1 <= n <= 100 for n in shares)):
+        raise ValueError(f"{path}: turns must be a list of {1 + len(paths)} whole numbers 1-100 (itself, then each "
+                         f"member), got {shares!r}")
+    return paths, tuple(shares)
 
 
 def _loaded(path: Path, module_set, member_of: Path | None = None) -> LoadedNetwork:
@@ -317,7 +326,8 @@ class DQNHeuristic(Configurable):
         if key not in self._nets:
             path = self.weights_for(module_set, task)
             loaded = _loaded(path, module_set)
-            loaded.others = [_loaded(p, module_set, path) for p in member_paths(path)]
+            paths, loaded.shares = portfolio(path)
+            loaded.others = [_loaded(p, module_set, path) for p in paths]
             self._nets[key] = loaded
         return self._nets[key]
 
@@ -329,8 +339,9 @@ class DQNHeuristic(Configurable):
         if self._in_memory is not None:
             return {"weights": "in memory"}
         path = self.weights_for(module_set, task)
-        members = member_paths(path)
-        return {"weights": path.stem, "file": str(path), **({"members": [p.stem for p in members]} if members else {})}
+        members, shares = portfolio(path)
+        return {"weights": path.stem, "file": str(path),
+                **({"members": [p.stem for p in members], "turns": list(shares)} if members else {})}
 
     def q_values(self, arrangement, task) -> np.ndarray:
         return self.network(arrangement.module_set, task).q_values(arrangement, task)
@@ -343,9 +354,9 @@ class DQNHeuristic(Configurable):
         """`AsksProbe`: what the network's file says (`dives`; off where it says nothing)."""
         return self.network(module_set, task).dives
 
-    def members(self, module_set, task) -> int:
-        """`Portfolio`: the networks whose turns best-first's dives take (1 + the file's `members`)."""
-        return 1 + len(self.network(module_set, task).others)
+    def turns(self, module_set, task) -> tuple[int, ...]:
+        """`Portfolio`: evaluations per cycle of each network of the file (itself, then its `members`)."""
+        return self.network(module_set, task).shares
 
     def score_member(self, parent, children, task, member: int) -> np.ndarray:
         """`Portfolio`: h of each child by network `member` of the file (0: itself, then its `members`)."""
