@@ -165,6 +165,7 @@ class Turns:
     branch above all others costs a bounded multiple of a better member's robots, not the budget."""
 
     def __init__(self, ctx, frontiers: list[Frontier], shares):
+        # the open sets share the pruning counts (`pruned_nodes`): a node pruned in two of them counts twice
         self.ctx, self.frontiers = ctx, frontiers
         self.order = [k for k, n in enumerate(shares) for _ in range(n)]
         self.turn = 0  # index into `order`
