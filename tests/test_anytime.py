@@ -40,7 +40,10 @@ def searchers():
             ("best-first", {"bound": True, "probe": True}, "ha-nlp"), ("anytime", {"probe": True}, "none"),
             ("best-first", {"bound": True, "dives": True}, "ha-nlp"),
             ("anytime", {"improve": "neighbours,frontier,sweep", "restart": True}, "none"), ("exhaustive", {}, None),
-            ("genetic", {"population": 8}, None)], reg
+            ("genetic", {"population": 8}, None),
+            # the shipped universal file (no own network for the reduced catalogues): a portfolio whose dives take
+            # turns in an open set each (best-first's Turns)
+            ("best-first", {"bound": True}, "dqn"), ("anytime", {"restart": True}, "dqn")], reg
 
 
 # -- the dynamic programming over the connection rule, against the enumeration ---------------------------------------
@@ -119,8 +122,10 @@ def test_anytime_exhausts_a_small_task_with_gap_zero(name):
     ms, task, optimum, evaluations = st.small_task(name)
     for heuristic, opts in (("none", {}), ("ha-nlp", {}), ("ha-nlp", {"improve": "neighbours,frontier,sweep"}),
                             ("none", {"prove": True}), ("ha-nlp", {"probe": True}), ("ha-nlp", {"dives": True}),
-                            ("none", {"dives": True, "restart": True})):
+                            ("none", {"dives": True, "restart": True}), ("dqn", {}), ("dqn", {"restart": True})):
         searcher = registry().searcher("anytime", **opts)
+        if heuristic == "dqn":  # the shipped universal portfolio, so its open sets take turns
+            assert registry().heuristic("dqn").turns(ms, task) == (1, 2)
         result, _ = run(name, searcher, heuristic, Budget(evaluations=len(evaluations)))
         assert result.best.cost == pytest.approx(optimum, abs=1e-12)
         assert result.stopped_by == "exhausted"
