@@ -366,6 +366,8 @@ class DQNHeuristic(Configurable):
     def score(self, parent, children, task) -> np.ndarray:
         """h of each child; for a file with `members`, the mean of its networks' h (what they agree on)."""
         loaded = self.network(parent.module_set, task)
+        if not loaded.others:
+            return self._h(loaded, parent, children, task)
         return np.mean([self._h(net, parent, children, task) for net in (loaded, *loaded.others)], axis=0)
 
     def _h(self, loaded, parent, children, task) -> np.ndarray:
