@@ -301,7 +301,8 @@ class BestFirst(Configurable):
     def _frontier(self, ctx, pruner, prune, counts, probe: bool | None = None) -> "Frontier | Turns":
         """The open set: with dives and a `Portfolio` heuristic of several members, one per member taking turns."""
         dives = self._asks(ctx, "dives")
-        probe = dives or self._asks(ctx, "probe") if probe is None else probe
+        if probe is None:
+            probe = dives or self._asks(ctx, "probe")
         shares = ctx.turns() if dives else (1,)
         if len(shares) > 1:
             return Turns(ctx, [Frontier(ctx, pruner, prune, counts, probe, dives, self.explore, m)

@@ -167,8 +167,8 @@ def searched_robots(task: Task, module_set, searcher, stack, heuristic, evaluati
     hold (docs/any-kit.md, "Where the time to first goes")."""
     seen: dict = {}
     search(task, module_set, searcher, stack, heuristic, Budget(None, evaluations),
-           on_progress=lambda ctx: seen.update(ctx.cache))
-    return list(seen)
+           on_progress=lambda ctx: seen.setdefault("ctx", ctx))
+    return list(seen["ctx"].cache) if seen else []
 
 
 # -- replay ---------------------------------------------------------------------------------------------------------

@@ -119,6 +119,7 @@ class LoadedNetwork:
             if not isinstance(value, bool):  # a checkpoint file's field, so refused by name
                 raise ValueError(f"{name} {value!r} is not true or false")
         self.probe, self.dives = probe, dives
+        self.name = None  # the checkpoint's name (set by `_loaded`)
         self.others: list[LoadedNetwork] = []  # a portfolio's further networks (the file's `members`) ...
         self.shares: tuple[int, ...] = (1,)  # ... and the turns of each, itself first (the file's `turns`)
         # (task, parameter versions, targets, grid features, frozen head, targets in the base frame as numpy, gravity
@@ -211,16 +212,10 @@ class LoadedNetwork:
             return q.numpy()
 
 
-def portfolio(path: Path) -> tuple[list[Path], tuple[int, ...]]:
-    """The checkpoints a weights file names as its `members` (a portfolio, `Portfolio`), names of checkpoints in its
-    own folder so that a file can point nowhere else, and the file's `turns`: evaluations per cycle of itself and of
-    each member (default one each)."""
-    meta = Path(path).with_suffix(".json")
-    try:
-        record = json.loads(meta.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{meta}: not a modsyn checkpoint configuration ({e})") from None
-    record = record if isinstance(record, dict) else {}
+def portfolio(path: Path, record: dict) -> tuple[list[Path], tuple[int, ...]]:
+    """The checkpoints the weights file `path` (its configuration `record`) names as its `members` (a portfolio,
+    `Portfolio`), names of checkpoints in its own folder so that a file can point nowhere else, and its `turns`:
+    evaluations per cycle of itself and of each member (default one each)."""
     names = record.get("members", [])
     if not isinstance(names, list) or not all(isinstance(n, str) and n and Path(n).name == n and n not in (".", "..")
                                               for n in names):
@@ -238,13 +233,20 @@ def portfolio(path: Path) -> tuple[list[Path], tuple[int, ...]]:
 
 
 def _loaded(path: Path, module_set, member_of: Path | None = None) -> LoadedNetwork:
+    """The network of checkpoint `path` for `module_set`, with the members its file names (none for a member)."""
     net, record = load_network(path)
     if member_of is not None and record.get("members"):
         raise ValueError(f"{member_of}: member {path.name} has members of its own (a portfolio is one level deep)")
     try:
-        return LoadedNetwork(net, record["config"], module_set, record.get("probe", False), record.get("dives", False))
+        loaded = LoadedNetwork(net, record["config"], module_set, record.get("probe", False),
+                               record.get("dives", False))
     except ValueError as e:
         raise ValueError(f"{path}: {e}") from None
+    loaded.name = path.stem
+    if member_of is None:
+        paths, loaded.shares = portfolio(path, record)
+        loaded.others = [_loaded(p, module_set, path) for p in paths]
+    return loaded
 
 
 def final_cost(child, task) -> float:
@@ -325,10 +327,7 @@ class DQNHeuristic(Configurable):
             self._nets[key] = LoadedNetwork(*self._in_memory, module_set)
         if key not in self._nets:
             path = self.weights_for(module_set, task)
-            loaded = _loaded(path, module_set)
-            paths, loaded.shares = portfolio(path)
-            loaded.others = [_loaded(p, module_set, path) for p in paths]
-            self._nets[key] = loaded
+            self._nets[key] = _loaded(path, module_set)
         return self._nets[key]
 
     def prepare(self, module_set, task) -> None:
@@ -339,9 +338,9 @@ class DQNHeuristic(Configurable):
         if self._in_memory is not None:
             return {"weights": "in memory"}
         path = self.weights_for(module_set, task)
-        members, shares = portfolio(path)
+        loaded = self.network(module_set, task)
         return {"weights": path.stem, "file": str(path),
-                **({"members": [p.stem for p in members], "turns": list(shares)} if members else {})}
+                **({"members": [n.name for n in loaded.others], "turns": list(loaded.shares)} if loaded.others else {})}
 
     def q_values(self, arrangement, task) -> np.ndarray:
         return self.network(arrangement.module_set, task).q_values(arrangement, task)
