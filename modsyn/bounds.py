@@ -12,6 +12,7 @@ gives the rule, and every question about "the completions of a node" is a recurs
   and a random one that does (one walk; random robots for training);
 - `frontier(last, length, w_joints, w_mass)`: the Pareto front of (offset appended, cost added) over completions,
   from which `least_cost(..., reach_needed)` reads the least cost a completion appending enough offset must add.
+- `min_cost(last, length, w_joints, w_mass)`: the least cost any completion adds (the front's first entry).
 
 `Pruner(task, module_set, evaluator_names, torque_margin)` holds the necessary checks (length, base, tool, torque) and
 the lower bound on the cost of a node's cheapest completion that can pass them. A searcher that discards only nodes the
@@ -66,6 +67,7 @@ class Completions:
         self._joints = lru_cache(maxsize=None)(self._joints_uncached)
         self._exact = lru_cache(maxsize=None)(self._exact_uncached)
         self._frontiers: dict = {}
+        self._least: dict = {}
 
     @classmethod
     def of(cls, module_set) -> "Completions":
@@ -176,6 +178,24 @@ class Completions:
                 offs.append(o)
                 costs.append(c)
         table[key] = (tuple(offs), tuple(costs))
+        return table[key]
+
+    def min_cost(self, last: int | None, length: int, w_joints: float, w_mass: float) -> float:
+        """The least cost a completion of the node adds (0 for a complete node, inf when none exists): `least_cost`
+        with no reach asked, without building the front (training asks it of every state of every fresh kit)."""
+        table = self._least.setdefault((float(w_joints), float(w_mass)), {})
+        return self._min_cost(table, None if last is None else int(last), int(length), w_joints, w_mass)
+
+    def _min_cost(self, table, last, length, wj, wm):
+        key = (last, length)
+        if key not in table:
+            if self._done(last):
+                table[key] = 0.0
+            else:  # summed as the front sums (child's cost + step): addition is monotone, so the minimum is the same
+                ms = self.ms
+                table[key] = min((self._min_cost(table, int(j), length + 1, wj, wm)
+                                  + (wj * float(ms.is_actuator[j]) + wm * ms.modules[j].mass)
+                                  for j in self.successors(last, length)), default=math.inf)
         return table[key]
 
     def least_cost(self, last: int | None, length: int, w_joints: float, w_mass: float, reach_needed: float):

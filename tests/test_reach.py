@@ -165,6 +165,25 @@ def test_completion_tables_equal_a_brute_force_over_completions():
     assert len(states) > 10  # every (length, last) a prefix can be in: 15 for this kit
 
 
+def test_the_least_cost_of_a_completion_is_the_fronts_first_entry():
+    """`Completions.min_cost` (no front built) equals `least_cost` with no reach asked, the front's cheapest entry,
+    exactly, at every state of random kits and for several weights."""
+    from modsyn.bounds import Completions
+    rng = np.random.default_rng(7)
+    for i in range(12):
+        ms = random_kit(rng, f"k{i}", torque_share=0.5, pedestals=0.5)
+        c = Completions.of(ms)
+        for wj, wm in ((0.0, 1.0), (0.025, 0.1), (1.0, 0.0)):
+            for last, length in c.states():
+                assert c.min_cost(last, length, wj, wm) == c.least_cost(last, length, wj, wm, -np.inf)
+    # one complete arrangement only (base, actuator, tool): its cost, by hand
+    tiny = ModuleSet("one-arm", [hebi.base("b"), Module("a", "actuator", (hebi.MOUNT, hebi.LINK_END), hebi.FLANGE,
+                                                        mass=0.5, joint=Joint(peak_torque=9.0)), hebi.tool()], 3)
+    c = Completions.of(tiny)
+    assert c.count(None, 0) == 1
+    assert c.min_cost(None, 0, 0.025, 0.1) == pytest.approx(0.025 + 0.1 * sum(m.mass for m in tiny.modules))
+
+
 @pytest.mark.parametrize("statics", [False, True])
 def test_stored_geometry_is_the_geometry_of_each_state(statics):
     """What training stores per state (`episode_geometry`, one batched call) equals the inputs the search computes

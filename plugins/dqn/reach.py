@@ -279,7 +279,7 @@ def completion_tables(module_set, size: int | None = None) -> np.ndarray:
     c = Completions.of(module_set)
     table = np.zeros((LENGTHS, size or len(module_set), 3), dtype=np.float32)
     for last, length in c.states():
-        left = (c.max_reach(last, length), c.max_joints(last, length), c.least_cost(last, length, 0.0, 1.0, -np.inf))
+        left = (c.max_reach(last, length), c.max_joints(last, length), c.min_cost(last, length, 0.0, 1.0))
         left = left if np.isfinite(left[0]) else (0.0, 0.0, 0.0)
         if last is None:
             table[0] = left
