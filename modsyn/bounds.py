@@ -2,8 +2,8 @@
 of feasibility that rule arrangements out before any IK.
 
 `Completions(module_set)` is the one dynamic programming over the connection rule. A state is (last module, length):
-the action mask (`Arrangement.valid_next`) depends on nothing else, so one representative arrangement per state
-gives the rule, and every question about "the completions of a node" is a recursion over states:
+the action mask (`moduleset.next_mask`, which `Arrangement.valid_next` calls) depends on nothing else, so the mask
+of each state gives the rule, and every question about "the completions of a node" is a recursion over states:
 
 - `count(last, length)`: how many complete arrangements extend the node (itself included when complete);
 - `max_reach(last, length)`: the largest sum of module offsets a completion appends (-inf if none exists);
@@ -30,6 +30,7 @@ import coal
 import numpy as np
 
 from .arrangement import Arrangement
+from .moduleset import next_mask
 from .chain import Chain, within_torque_limits
 from .robot import coal_shape, coal_transform
 from .tool_check import HELD_QUERIES, Allowance, Blocked, first_blocked
@@ -50,18 +51,20 @@ class Completions:
     def __init__(self, module_set):
         self.ms = ms = module_set
         self.offsets = np.array([float(np.linalg.norm(m.transform.matrix[:3, 3])) for m in ms.modules])
-        root = Arrangement(ms)
-        self._next: dict[tuple, np.ndarray] = {(None, 0): np.flatnonzero(root.valid_next())}
-        layer = [root.append(int(b)) for b in self._next[(None, 0)]]
+        # a breadth-first walk over states, one batched mask per length (the rule's home, `next_mask`), no
+        # arrangements built: a fresh kit's states are many thousands, and training makes 16 kits a batch
+        self._next: dict[tuple, np.ndarray] = {}
+        layer, length = [None], 0
         while layer:
-            grown = []
-            for a in layer:
-                state = (a.indices[-1], len(a))
-                if state in self._next:
-                    continue
-                self._next[state] = np.flatnonzero(a.valid_next())
-                grown.extend(a.append(int(j)) for j in self._next[state] if (int(j), len(a) + 1) not in self._next)
-            layer = grown
+            b = len(layer)
+            mask = next_mask(np.broadcast_to(ms.follows, (b, *ms.follows.shape)), ms.is_base[None],
+                             np.broadcast_to(ms.is_end_effector, (b, len(ms))), ms.n_max,
+                             [0 if last is None else last for last in layer], [length] * b)
+            grown: dict[int, None] = {}  # the next layer in order of discovery
+            for last, row in zip(layer, mask):
+                self._next[(last, length)] = succ = np.flatnonzero(row)
+                grown.update((int(j), None) for j in succ)
+            layer, length = list(grown), length + 1
         self._count = lru_cache(maxsize=None)(self._count_uncached)
         self._reach = lru_cache(maxsize=None)(self._reach_uncached)
         self._joints = lru_cache(maxsize=None)(self._joints_uncached)
@@ -74,7 +77,7 @@ class Completions:
         return _completions(module_set)
 
     def successors(self, last: int | None, length: int) -> np.ndarray:
-        """Indices that may follow `last` at position `length` (the action mask, from `Arrangement.valid_next`)."""
+        """Indices that may follow `last` at position `length` (the action mask, `moduleset.next_mask`)."""
         return self._next[(None if last is None else int(last), int(length))]
 
     def _done(self, last) -> bool:

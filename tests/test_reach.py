@@ -165,6 +165,26 @@ def test_completion_tables_equal_a_brute_force_over_completions():
     assert len(states) > 10  # every (length, last) a prefix can be in: 15 for this kit
 
 
+def test_the_completions_states_are_those_arrangements_reach_with_their_masks():
+    """`Completions` walks states, not arrangements: its states are exactly the (last, length) that arrangements
+    grown by `Arrangement.valid_next` reach, and each state's successors are such an arrangement's mask."""
+    from modsyn.bounds import Completions
+    rng = np.random.default_rng(11)
+    for i in range(8):
+        ms = random_kit(rng, f"k{i}", torque_share=0.5, pedestals=0.5)
+        walked, layer = {}, [Arrangement(ms)]
+        while layer:
+            for a in layer:
+                walked.setdefault((a.indices[-1] if a.indices else None, len(a)), a)
+            layer = [a.append(int(j)) for a in layer for j in np.flatnonzero(a.valid_next())
+                     if (int(j), len(a) + 1) not in walked]
+            layer = list({(a.indices[-1], len(a)): a for a in layer}.values())
+        c = Completions.of(ms)
+        assert set(c.states()) == set(walked)
+        for (last, length), a in walked.items():
+            np.testing.assert_array_equal(c.successors(last, length), np.flatnonzero(a.valid_next()))
+
+
 def test_the_least_cost_of_a_completion_is_the_fronts_first_entry():
     """`Completions.min_cost` (no front built) equals `least_cost` with no reach asked, the front's cheapest entry,
     exactly, at every state of random kits and for several weights."""
