@@ -70,7 +70,7 @@ class Completions:
         self._joints = lru_cache(maxsize=None)(self._joints_uncached)
         self._exact = lru_cache(maxsize=None)(self._exact_uncached)
         self._frontiers: dict = {}
-        self._least: dict = {}
+        self._extremes: dict = {}  # (min or max, w_joints, w_mass) -> state -> cost
 
     @classmethod
     def of(cls, module_set) -> "Completions":
@@ -111,17 +111,7 @@ class Completions:
 
     def max_cost(self, w_joints: float, w_mass: float) -> float:
         """The cost of the most expensive complete arrangement (0 when there is none)."""
-        ms, memo = self.ms, {}
-        step = w_joints * ms.is_actuator + w_mass * ms.masses
-
-        def most(last, length):
-            if self._done(last):
-                return 0.0
-            if (last, length) not in memo:
-                memo[last, length] = max((step[j] + most(int(j), length + 1) for j in self.successors(last, length)),
-                                         default=-math.inf)
-            return memo[last, length]
-        return max(float(most(None, 0)), 0.0)
+        return max(self._extreme(max, None, 0, w_joints, w_mass), 0.0)
 
     def states(self):
         """Every (last, length) some arrangement can be in ((None, 0): the empty one)."""
@@ -168,10 +158,10 @@ class Completions:
         if self._done(last):
             table[key] = ((0.0,), (0.0,))
             return table[key]
-        ms, pairs = self.ms, []
+        pairs = []
         for j in self.successors(last, length):
             j = int(j)
-            step = wj * float(ms.is_actuator[j]) + wm * ms.modules[j].mass
+            step = self._step(j, wj, wm)
             offs, costs = self._frontier(table, j, length + 1, wj, wm)
             pairs.extend((o + self.offsets[j], c + step) for o, c in zip(offs, costs))
         pairs.sort(key=lambda p: (p[1], -p[0]))
@@ -186,20 +176,25 @@ class Completions:
     def min_cost(self, last: int | None, length: int, w_joints: float, w_mass: float) -> float:
         """The least cost a completion of the node adds (0 for a complete node, inf when none exists): `least_cost`
         with no reach asked, without building the front (training asks it of every state of every fresh kit)."""
-        table = self._least.setdefault((float(w_joints), float(w_mass)), {})
-        return self._min_cost(table, None if last is None else int(last), int(length), w_joints, w_mass)
+        return self._extreme(min, None if last is None else int(last), int(length), w_joints, w_mass)
 
-    def _min_cost(self, table, last, length, wj, wm):
-        key = (last, length)
-        if key not in table:
-            if self._done(last):
-                table[key] = 0.0
-            else:  # summed as the front sums (child's cost + step): addition is monotone, so the minimum is the same
-                ms = self.ms
-                table[key] = min((self._min_cost(table, int(j), length + 1, wj, wm)
-                                  + (wj * float(ms.is_actuator[j]) + wm * ms.modules[j].mass)
-                                  for j in self.successors(last, length)), default=math.inf)
-        return table[key]
+    def _step(self, j: int, wj: float, wm: float) -> float:
+        """The cost module j adds."""
+        return wj * float(self.ms.is_actuator[j]) + wm * self.ms.modules[j].mass
+
+    def _extreme(self, pick, last, length, wj, wm) -> float:
+        """`pick` (min or max) of the cost the node's completions add, memoised per state: summed as the front sums
+        (child's cost + step), and addition is monotone, so the least equals the front's first entry exactly."""
+        table = self._extremes.setdefault((pick, float(wj), float(wm)), {})
+
+        def fold(last, length):
+            key = (last, length)
+            if key not in table:
+                table[key] = 0.0 if self._done(last) else pick(
+                    (fold(int(j), length + 1) + self._step(int(j), wj, wm) for j in self.successors(last, length)),
+                    default=math.inf if pick is min else -math.inf)
+            return table[key]
+        return fold(last, length)
 
     def least_cost(self, last: int | None, length: int, w_joints: float, w_mass: float, reach_needed: float):
         """A lower bound on the cost a completion must add to append at least `reach_needed` of offset (inf: none
