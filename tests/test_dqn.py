@@ -323,6 +323,87 @@ def test_resume_after_kill_reaches_the_same_episode_count_and_logs_each_batch_on
     assert record["config"]["curriculum_episodes"] == 20_000  # from scratch: the paper's curriculum
 
 
+PIPELINE = dict(episodes_per_batch=32, kits_per_batch=2, buffer_episodes=4000, validate_every=96,
+                checkpoint_every=64, validation_count=1, validation_evaluations=2, search_every=3,
+                search_evaluations=4)
+
+
+def _training_record(out):
+    """log.csv without its clock columns, and the stored replay buffer"""
+    rows = [r.split(",") for r in (out / "log.csv").read_text().splitlines()]
+    with np.load(out / "buffer.npz") as d:
+        return [r[:1] + r[3:] for r in rows], {k: d[k].copy() for k in d.files}
+
+
+def test_evaluation_collected_late_trains_what_evaluation_at_once_trains_and_none_is_open_at_a_checkpoint(
+        tmp_path, monkeypatch):
+    """The loop stores and learns from one batch while the next is evaluated (`submit`, collected by `absorb`): an
+    evaluator that does the work only when collected, one batch later, must give the same training as one that does it
+    when asked, every batch collected once and in order, and no batch open when validating or checkpointing."""
+    eager = tmp_path / "eager"
+    dqn_train.train(None, eager, episodes=320, progress=False, **PIPELINE)
+
+    events, reached = [], {}
+
+    class Late(dqn_train.LocalEvaluator):
+        def submit(self, triples):
+            n = sum(e == "submit" for e, _ in events)
+            events.append(("submit", n))
+
+            def collect():
+                events.append(("collect", n))
+                reached[n] = self(triples)
+                return reached[n]
+            return collect
+
+    def open_batches():
+        return sum(e == "submit" for e, _ in events) - sum(e == "collect" for e, _ in events)
+
+    from modsyn_plugins.dqn import network
+    save, runs = network.save_checkpoint, dqn_train.validation_runs
+    monkeypatch.setattr(network, "save_checkpoint", lambda *a, **k: (events.append(("save", open_batches())),
+                                                                     save(*a, **k))[1])
+    monkeypatch.setattr(dqn_train, "validation_runs", lambda *a, **k: (events.append(("validate", open_batches())),
+                                                                       runs(*a, **k))[1])
+    monkeypatch.setattr(dqn_train, "LocalEvaluator", Late)
+    late = tmp_path / "late"
+    dqn_train.train(None, late, episodes=320, progress=False, **PIPELINE)
+
+    log_eager, buffer_eager = _training_record(eager)
+    log_late, buffer_late = _training_record(late)
+    assert log_late == log_eager and len(log_late) == 1 + 320 // 32
+    assert buffer_late.keys() == buffer_eager.keys()
+    for k in buffer_eager:
+        np.testing.assert_array_equal(buffer_late[k], buffer_eager[k], err_msg=k)
+    rates = [float(r[log_late[0].index("reach_rate")]) for r in log_late[1:]]
+    assert rates == [round(sum(f for f, _ in reached[n]) / 32, 3) for n in range(10)]  # each batch its own robots'
+    submitted = [n for e, n in events if e == "submit"]
+    assert submitted == list(range(10)) and [n for e, n in events if e == "collect"] == submitted
+    opened = [n for e, n in events if e in ("save", "validate")]
+    assert len(opened) >= 320 // 64 + 320 // 96 and set(opened) == {0}
+    overlapped = [a[1] == b[1] + 1 for a, b in zip(events, events[1:]) if a[0] == "submit" and b[0] == "collect"]
+    assert any(overlapped)  # somewhere the next batch was submitted before the last one was collected
+
+
+def test_training_on_a_local_ray_cluster_trains_what_one_process_trains(tmp_path):
+    """`--ray local` spreads the rollout evaluations over Ray workers while the trainer learns; IK restarts are seeded
+    by robot, so the training must be the one of a single process, batch for batch."""
+    pytest.importorskip("ray")
+    records = []
+    for name, extra in (("one", []), ("ray", ["--ray", "local"])):
+        out = tmp_path / name
+        args = [sys.executable, "-m", "modsyn.cli", "train", "--episodes", "192", "--out", str(out), *extra]
+        for k, v in PIPELINE.items():
+            args += ["--option", f"{k}={v}"]
+        done = subprocess.run(args, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+        records.append(_training_record(out))
+    (log_one, buffer_one), (log_ray, buffer_ray) = records
+    assert log_ray == log_one and len(log_one) == 1 + 192 // 32
+    for k in buffer_one:
+        np.testing.assert_array_equal(buffer_ray[k], buffer_one[k], err_msg=k)
+
+
 @pytest.mark.parametrize("statics", [False, True])
 def test_a_network_with_reach_inputs_trains_resumes_and_stores_each_states_geometry(tmp_path, statics):
     """kinematics=true, reach=true: the replay keeps each stored state's geometry inputs, a resumed run reads them

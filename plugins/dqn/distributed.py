@@ -1,7 +1,8 @@
 """Rollout evaluations as Ray tasks: `modsyn train --ray local|ADDRESS` spreads each batch's IK over a cluster.
 
 Each task evaluates a chunk of (arrangement, task, torque) triples with its own evaluator stack and returns only
-what training needs (reached, joint angles at the first target), so nothing large travels back."""
+what training needs (reached, joint angles at the first target), so nothing large travels back. `submit` returns
+at once: the trainer stores and learns from the batch before while the cluster evaluates this one."""
 from __future__ import annotations
 
 import numpy as np
@@ -27,9 +28,12 @@ class RayEvaluator:
         self.remote = ray.remote(_evaluate_chunk)
         self.workers = max(int(ray.cluster_resources().get("CPU", 1)), 1)
 
-    def __call__(self, triples) -> list[tuple[bool, np.ndarray]]:
+    def submit(self, triples):
         if not triples:
-            return []
+            return list
         chunks = np.array_split(np.arange(len(triples)), min(self.workers, len(triples)))
         futures = [self.remote.remote([triples[i] for i in c], self.seed) for c in chunks if len(c)]
-        return [r for part in self.ray.get(futures) for r in part]
+        return lambda: [r for part in self.ray.get(futures) for r in part]
+
+    def __call__(self, triples) -> list[tuple[bool, np.ndarray]]:
+        return self.submit(triples)()

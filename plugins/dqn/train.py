@@ -4,7 +4,7 @@ Each iteration: draw `kits_per_batch` catalogues (fresh random kits from `modsyn
 catalogue `module_set` names) and a batch of episodes over them (a random target and scene each: protocol voxels,
 random boxes, or a workcell of `modsyn.workcell` with one of its targets), build one arrangement per episode by
 Boltzmann exploration over the masked Q-values, evaluate all finished robots in one batched IK call (locally, or as
-Ray tasks with `ray`), store the episodes, add hindsight (HER) and FK-augmented copies whose targets the robot
+Ray tasks with `ray`, which run while the trainer stores and learns from the batch before), store the episodes, add hindsight (HER) and FK-augmented copies whose targets the robot
 provably reaches, then take double-DQN gradient steps on transitions sampled from the replay buffer. Every so often
 the whole graph search (best-first + this network) runs on fixed validation tasks; a checkpoint is kept (`best.pt`)
 when its per-set results beat the kept one's on evidence (`replaces`). `init` starts from a trained network (warm
@@ -23,6 +23,7 @@ import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -228,11 +229,44 @@ def replaces(candidate: dict, kept: dict | None, alpha: float) -> bool:
     return sign_test(sum(x < y for x, y in zip(a, b)), sum(x > y for x, y in zip(a, b))) <= alpha
 
 
+class RolloutEvaluator(Protocol):
+    """What the trainer evaluates its finished robots with: (arrangement, task, torque) triples in, for each whether
+    it reaches and its joint angles at the first target out. `submit` starts the work and returns what collects it."""
+
+    def submit(self, triples) -> Callable[[], list[tuple[bool, np.ndarray]]]: ...
+
+    def __call__(self, triples) -> list[tuple[bool, np.ndarray]]: ...
+
+
+@dataclass
+class Acted:
+    """One batch between acting and storing: its catalogues, tasks, arrangements and the evaluation under way."""
+    scale: float
+    n_obstacles: int
+    temperature: float
+    batch_sets: list
+    slots: list
+    which: np.ndarray
+    kit_slots: np.ndarray
+    kit_table: np.ndarray
+    tables: np.ndarray | None
+    workcells: float
+    tasks: list
+    seqs: list
+    arrangements: list
+    where: list
+    results: Callable[[], list]
+
+
 class LocalEvaluator:
     """Evaluates (arrangement, task, torque) triples here, one batched IK call per evaluator stack."""
 
     def __init__(self, reg, seed: int):
         self.stacks = {t: evaluator_stack(reg, seed, t) for t in (False, True)}
+
+    def submit(self, triples) -> Callable[[], list[tuple[bool, np.ndarray]]]:
+        done = self(triples)  # nothing runs beside the trainer here
+        return lambda: done
 
     def __call__(self, triples) -> list[tuple[bool, np.ndarray]]:
         out: list = [None] * len(triples)
@@ -366,7 +400,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
     if cfg.ray:
         from .distributed import RayEvaluator
-        evaluate = RayEvaluator(cfg.ray, cfg.seed)
+        evaluate: RolloutEvaluator = RayEvaluator(cfg.ray, cfg.seed)
     else:
         evaluate = LocalEvaluator(reg, cfg.seed)
 
@@ -450,10 +484,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     next_val = (stats["episodes"] // cfg.validate_every + 1) * cfg.validate_every
     next_ckpt = (stats["episodes"] // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     loss_value = float("nan")
-    while stats["episodes"] < cfg.episodes:
-        if cfg.minutes is not None and time.perf_counter() - t_start >= cfg.minutes * 60:
-            break
-        ep = stats["episodes"]
+
+    def act(ep: int) -> Acted:
         scale = min(1.0, ep / cfg.curriculum_episodes) if cfg.curriculum_episodes else 1.0
         n_obstacles = int(round(scale * cfg.max_obstacles))
         frac = min(1.0, ep / max(cfg.temperature_episodes, 1))
@@ -482,10 +514,19 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 joints = int(rng.integers(1, min(7, most) + 1))
                 seqs[k] = Completions.of(batch_sets[which[k]]).random_completion(rng, joints)
 
-        # 2. evaluate every finished robot at its target in one batched call
+        # 2. evaluate every finished robot at its target in one batched call, started here and collected by `absorb`
         arrangements = [Arrangement(batch_sets[which[k]], seq) for k, seq in enumerate(seqs)]
         where = [k for k, a in enumerate(arrangements) if a.complete]
-        results = evaluate([(arrangements[k], tasks[k], "torque" in batch_sets[which[k]].checks) for k in where])
+        results = evaluate.submit([(arrangements[k], tasks[k], "torque" in batch_sets[which[k]].checks)
+                                   for k in where])
+        return Acted(scale, n_obstacles, temperature, batch_sets, slots, which, kit_slots, kit_table, tables,
+                     workcells, tasks, seqs, arrangements, where, results)
+
+    def absorb(b: Acted):
+        scale, n_obstacles, batch_sets, slots, which, kit_slots, kit_table, tables, workcells, tasks, seqs, \
+            arrangements, where = (b.scale, b.n_obstacles, b.batch_sets, b.slots, b.which, b.kit_slots, b.kit_table,
+                                   b.tables, b.workcells, b.tasks, b.seqs, b.arrangements, b.where)
+        results = b.results()
         reach = np.zeros(len(seqs))
         for k, (feasible, _) in zip(where, results):
             reach[k] = float(feasible)
@@ -514,7 +555,10 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             near_misses(batch_sets[0], slots[0], kit_table[0], n_obstacles)
         stats["episodes"] += len(seqs)
         bar.update(len(seqs))
+        return returns, reach
 
+    def learn(scale: float):
+        nonlocal loss_value
         # 4. learn: double DQN on sampled transitions, rewards rebuilt with the current curriculum scale
         if buffer.size >= cfg.batch_size:
             for _ in range(cfg.gradient_steps_per_batch):
@@ -554,6 +598,25 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 if stats["gradient_steps"] % cfg.target_sync == 0:
                     target_net.load_state_dict(net.state_dict())
             loss_value = float(loss.detach())
+
+    # The batch acted last is evaluated (on Ray: by its workers) while the trainer stores and learns from the batch
+    # before it, one batch behind; the pipeline is empty whenever it validates or checkpoints, so a resumed run
+    # starts from the state an uninterrupted one had there
+    pending = None
+    while True:
+        acted = stats["episodes"] + (len(pending.seqs) if pending else 0)
+        drain = pending is not None and (acted >= next_val or acted >= next_ckpt)
+        out_of_time = cfg.minutes is not None and time.perf_counter() - t_start >= cfg.minutes * 60
+        nxt = act(acted) if acted < cfg.episodes and not drain and not out_of_time else None
+        if pending is None:
+            if nxt is None:
+                break
+            pending = nxt
+            continue
+        returns, reach = absorb(pending)
+        learn(pending.scale)
+        temperature, scale = pending.temperature, pending.scale
+        pending = nxt
 
         # 5. validate, checkpoint, log
         stats["seconds"] = time.perf_counter() - t_start
