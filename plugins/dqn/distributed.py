@@ -30,7 +30,7 @@ class RayEvaluator:
 
     def submit(self, triples):
         if not triples:
-            return list
+            return lambda: []
         chunks = np.array_split(np.arange(len(triples)), min(self.workers, len(triples)))
         futures = [self.remote.remote([triples[i] for i in c], self.seed) for c in chunks if len(c)]
         return lambda: [r for part in self.ray.get(futures) for r in part]
