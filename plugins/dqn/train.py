@@ -4,8 +4,9 @@ Each iteration: draw `kits_per_batch` catalogues (fresh random kits from `modsyn
 catalogue `module_set` names) and a batch of episodes over them (a random target and scene each: protocol voxels,
 random boxes, or a workcell of `modsyn.workcell` with one of its targets), build one arrangement per episode by
 Boltzmann exploration over the masked Q-values, evaluate all finished robots in one batched IK call (locally, or as
-Ray tasks with `ray`, which run while the trainer stores and learns from the batch before), store the episodes, add hindsight (HER) and FK-augmented copies whose targets the robot
-provably reaches, then take double-DQN gradient steps on transitions sampled from the replay buffer. Every so often
+Ray tasks with `ray`, which run while the trainer stores and learns from the batch before), store the episodes, add
+hindsight (HER) and FK-augmented copies whose targets the robot provably reaches, then take double-DQN gradient
+steps on transitions sampled from the replay buffer. Every so often
 the whole graph search (best-first + this network) runs on fixed validation tasks; a checkpoint is kept (`best.pt`)
 when its per-set results beat the kept one's on evidence (`replaces`). `init` starts from a trained network (warm
 start): a universal one, or the paper's one-hot network of the catalogue being trained, which keeps its form and is
@@ -398,9 +399,10 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                                                      cfg.validation_targets, [judge] if judge else kits)
     heuristic = DQNHeuristic.with_network(net, config_blob)
 
+    evaluate: RolloutEvaluator
     if cfg.ray:
         from .distributed import RayEvaluator
-        evaluate: RolloutEvaluator = RayEvaluator(cfg.ray, cfg.seed)
+        evaluate = RayEvaluator(cfg.ray, cfg.seed)
     else:
         evaluate = LocalEvaluator(reg, cfg.seed)
 
