@@ -525,38 +525,35 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                      workcells, tasks, seqs, arrangements, where, results)
 
     def absorb(b: Acted):
-        scale, n_obstacles, batch_sets, slots, which, kit_slots, kit_table, tables, workcells, tasks, seqs, \
-            arrangements, where = (b.scale, b.n_obstacles, b.batch_sets, b.slots, b.which, b.kit_slots, b.kit_table,
-                                   b.tables, b.workcells, b.tasks, b.seqs, b.arrangements, b.where)
         results = b.results()
-        reach = np.zeros(len(seqs))
-        for k, (feasible, _) in zip(where, results):
+        reach = np.zeros(len(b.seqs))
+        for k, (feasible, _) in zip(b.where, results):
             reach[k] = float(feasible)
 
         # 3. store; HER and FK augmentation add targets each robot provably reaches
-        penalty = store.gather(kit_slots).penalty
+        penalty = store.gather(b.kit_slots).penalty
         returns = []
         episodes = []  # (episode of this batch, target task, terminal reward)
-        for k, task in enumerate(tasks):
-            terminal = reach[k] if k in where else -1.0
+        for k, task in enumerate(b.tasks):
+            terminal = reach[k] if k in b.where else -1.0
             episodes.append((k, task, terminal))
-            returns.append(terminal - scale * penalty[k, list(seqs[k])].sum())
-        for k, (feasible, q) in zip(where, results):
-            robot, ms = Robot(arrangements[k]), batch_sets[which[k]]
+            returns.append(terminal - b.scale * penalty[k, list(b.seqs[k])].sum())
+        for k, (feasible, q) in zip(b.where, results):
+            robot, ms = Robot(b.arrangements[k]), b.batch_sets[b.which[k]]
             episodes += [(k, g_task, 1.0) for g_task in env.hindsight_tasks(
-                robot, tasks[k], feasible, q, rng, cfg, n_obstacles, "torque" in ms.checks, pool, workcells)]
+                robot, b.tasks[k], feasible, q, rng, cfg, b.n_obstacles, "torque" in ms.checks, pool, b.workcells)]
         geometry = [None] * len(episodes)
         if any(form):
             ks = np.array([k for k, _, _ in episodes])
-            geometry = env.episode_geometry(store.gather(kit_slots[ks]), None if tables is None else tables[ks],
-                                            [seqs[k] for k in ks], [g.target_array[0] for _, g, _ in episodes],
-                                            cfg.n_max, form)
+            geometry = env.episode_geometry(store.gather(b.kit_slots[ks]),
+                                            None if b.tables is None else b.tables[ks], [b.seqs[k] for k in ks],
+                                            [g.target_array[0] for _, g, _ in episodes], cfg.n_max, form)
         for (k, task, terminal), g in zip(episodes, geometry):
-            buffer.add(kit_slots[k], seqs[k], task, terminal, g)
+            buffer.add(b.kit_slots[k], b.seqs[k], task, terminal, g)
         if cfg.search_every and (stats["episodes"] // cfg.episodes_per_batch) % cfg.search_every == 0:
-            near_misses(batch_sets[0], slots[0], kit_table[0], n_obstacles)
-        stats["episodes"] += len(seqs)
-        bar.update(len(seqs))
+            near_misses(b.batch_sets[0], b.slots[0], b.kit_table[0], b.n_obstacles)
+        stats["episodes"] += len(b.seqs)
+        bar.update(len(b.seqs))
         return returns, reach
 
     def learn(scale: float):
