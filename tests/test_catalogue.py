@@ -448,6 +448,24 @@ def test_random_kit_options_keep_the_default_stream_and_do_what_they_say():
         random_kit(np.random.default_rng(0), "k", pedestals=1.5)
 
 
+def test_hebi_share_sets_the_share_of_kits_made_of_hebi_parts_only():
+    """hebi_share=1: every part of every kit is HEBI's (level or exactly turned mounts, nothing made up); 0: the
+    parts of every kit are mixed one by one, so a kit of HEBI's parts only is rare; 0.5 is the default stream."""
+    from modsyn.synthetic import MOUNTS, random_kit
+
+    def hebi_only(ms):
+        return not any(m.description.startswith(("generic", "broad")) or
+                       (m.kind == "base" and m.transform.rpy not in MOUNTS.values()) for m in ms.modules)
+
+    assert all(hebi_only(random_kit(np.random.default_rng(s), "k", hebi_share=1.0)) for s in range(40))
+    assert sum(hebi_only(random_kit(np.random.default_rng(s), "k", hebi_share=0.0)) for s in range(40)) <= 4
+    assert 10 <= sum(hebi_only(random_kit(np.random.default_rng(s), "k")) for s in range(40)) <= 30
+    assert all(random_kit(np.random.default_rng(s), "k", hebi_share=0.5).to_dict() ==
+               random_kit(np.random.default_rng(s), "k").to_dict() for s in range(10))
+    with pytest.raises(ValueError, match="hebi_share must be within"):
+        random_kit(np.random.default_rng(0), "k", hebi_share=1.2)
+
+
 def test_broad_kits_have_spacers_and_brackets_turned_about_any_axis_and_mounts_of_any_tilt():
     """broad=1: every made-up bracket is a spacer (no turn), a right angle about a horizontal axis, or any turn;
     made-up mounts tilt their first axis between the default's near-upright, side and down ones, which broad=0

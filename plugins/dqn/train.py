@@ -56,6 +56,7 @@ class Config:
     kit_torque_share: float = TORQUE_SHARE  # training kits that check torque limits (validation kits: the default)
     kit_pedestals: float = 0.0       # training kits' made-up mounts on a pedestal (`random_kit`)
     kit_broad: float = 0.0           # ... and made-up mounts and brackets of any tilt and turn (`random_kit`'s broad)
+    kit_hebi_share: float = 0.5      # training kits made of HEBI's parts only (`random_kit`'s hebi_share)
     ik_restarts: int = 8             # restarts per training target
     buffer_episodes: int = 100_000   # replay buffer size (episodes; each holds up to n_max transitions)
     batch_size: int = 256
@@ -495,7 +496,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
         # 1. act: catalogues, one arrangement per random task, some of them random robots of a random joint count
         batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}", torque_share=cfg.kit_torque_share,
-                                          pedestals=cfg.kit_pedestals, broad=cfg.kit_broad)
+                                          pedestals=cfg.kit_pedestals, broad=cfg.kit_broad,
+                                          hebi_share=cfg.kit_hebi_share)
                       for k in range(cfg.kits_per_batch)]
         slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules, cfg.cost_cap))
                  for ms in batch_sets]
