@@ -129,7 +129,7 @@ def _generic_bracket(rng, name: str) -> Module:
 def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, torque_share: float = TORQUE_SHARE,
                pedestals: float = 0.0, broad: float = 0.0, hebi_share: float = 0.5) -> ModuleSet:
     """A random catalogue: 1-3 mounts, 1-4 actuator types, 1-10 links, 0-4 brackets, 1-2 tools (`KIT_RANGES`), each
-    part HEBI's own or made up (`hebi_share` of the kits, half, are all-HEBI; the others mix both styles part by part).
+    part HEBI's own or made up (`hebi_share` of the kits, half by default, are all-HEBI; the others mix both styles part by part).
     `torque_share` of the kits (a third) declare torque checks; the others have their actuators' torques but do not
     ask for the check. `pedestals`: the share of made-up mounts that stand on a pedestal (`pedestal_height`), so
     the first joint sits above the world origin. `broad`: the share of made-up mounts and brackets drawn from a wider

@@ -583,6 +583,15 @@ def test_a_checkpoint_replaces_the_kept_one_only_on_evidence():
         dqn_train.train("hebi-11", "unused", episodes=1, progress=False, selection_alpha=0.0)
 
 
+def test_a_kit_share_out_of_range_is_refused_by_its_training_option_name(tmp_path):
+    """The random kits' shares are refused before training starts, named as the user gave them."""
+    for share in ("kit_torque_share", "kit_pedestals", "kit_broad", "kit_hebi_share"):
+        for bad in (1.5, -0.1):
+            with pytest.raises(ValueError, match=f"training option {share}: must be (within|>= 0)"):
+                dqn_train.train(None, tmp_path / share, episodes=1, progress=False, **{share: bad})
+    assert not (tmp_path / "kit_hebi_share" / "last.pt").exists()
+
+
 def test_the_widened_paper_network_scores_protocol_tasks_as_before_and_sees_a_thin_board(hebi11):
     """Widening the shipped one-hot network to the overlap encoding keeps every Q-value on protocol tasks (their
     voxels are the network grid's), and a 2 cm board that misses every voxel centre, invisible to the paper's input,

@@ -308,6 +308,9 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         raise ValueError(f"training option obstacles: {cfg.obstacles!r} is not one of {', '.join(ENCODINGS)}")
     if cfg.curriculum_episodes is None:
         cfg.curriculum_episodes = 0 if cfg.init else 20_000
+    for share in ("kit_torque_share", "kit_pedestals", "kit_broad", "kit_hebi_share"):  # named before any kit is drawn
+        if not 0.0 <= getattr(cfg, share) <= 1.0:
+            raise ValueError(f"training option {share}: must be within [0, 1], got {getattr(cfg, share)!r}")
     if not 0 < cfg.selection_alpha <= 1:
         raise ValueError(f"training option selection_alpha: must be in (0, 1], got {cfg.selection_alpha!r}")
     if cfg.combine not in COMBINE:
