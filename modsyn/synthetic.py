@@ -126,6 +126,14 @@ def _generic_bracket(rng, name: str) -> Module:
                   (0, y / 2, z / 2), (i, i, i, 0, 0, 0), None, (body,), "generic elbow bracket")
 
 
+def share_problem(**shares: float) -> tuple[str, str] | None:
+    """The first of `random_kit`'s shares outside [0, 1], as (its name as given, the problem), or None."""
+    for what, share in shares.items():
+        if not 0.0 <= share <= 1.0:
+            return what, f"must be within [0, 1], got {share}"
+    return None
+
+
 def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, torque_share: float = TORQUE_SHARE,
                pedestals: float = 0.0, broad: float = 0.0, hebi_share: float = 0.5) -> ModuleSet:
     """A random catalogue: 1-3 mounts, 1-4 actuator types, 1-10 links, 0-4 brackets, 1-2 tools (`KIT_RANGES`), each
@@ -135,10 +143,9 @@ def random_kit(rng: np.random.Generator, name: str = "kit", n_max: int = N_MAX, 
     the first joint sits above the world origin. `broad`: the share of made-up mounts and brackets drawn from a wider
     family (`_broad_mount`, `_broad_bracket`: any tilt; straight spacers, sideways offsets and brackets turned about
     any axis, not only elbows). With the defaults a seed draws the same kits as before any option existed."""
-    for what, share in (("torque_share", torque_share), ("pedestals", pedestals), ("broad", broad),
-                        ("hebi_share", hebi_share)):
-        if not 0.0 <= share <= 1.0:
-            raise ValueError(f"random_kit: {what} must be within [0, 1], got {share}")
+    problem = share_problem(torque_share=torque_share, pedestals=pedestals, broad=broad, hebi_share=hebi_share)
+    if problem:
+        raise ValueError("random_kit: {} {}".format(*problem))
     all_hebi = rng.random() < hebi_share
 
     def hebi_style() -> bool:

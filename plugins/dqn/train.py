@@ -36,12 +36,17 @@ from modsyn.occupancy import encoding_of, share_encodings
 from modsyn.registry import registry
 from modsyn.robot import Robot
 from modsyn.search import Budget, search
-from modsyn.synthetic import TORQUE_SHARE, random_kit
+from modsyn.synthetic import TORQUE_SHARE, random_kit, share_problem
 from modsyn.task import Task, random_task
 
 from . import env
 from .features import KitArrays, masks
 from .reach import completion_tables, geometry_width
+
+
+# the training options that draw the random kits, and the `random_kit` argument each one is
+KIT_OPTIONS = {"kit_torque_share": "torque_share", "kit_pedestals": "pedestals", "kit_broad": "broad",
+               "kit_hebi_share": "hebi_share"}
 
 
 @dataclass
@@ -308,9 +313,9 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         raise ValueError(f"training option obstacles: {cfg.obstacles!r} is not one of {', '.join(ENCODINGS)}")
     if cfg.curriculum_episodes is None:
         cfg.curriculum_episodes = 0 if cfg.init else 20_000
-    for share in ("kit_torque_share", "kit_pedestals", "kit_broad", "kit_hebi_share"):  # named before any kit is drawn
-        if not 0.0 <= getattr(cfg, share) <= 1.0:
-            raise ValueError(f"training option {share}: must be within [0, 1], got {getattr(cfg, share)!r}")
+    problem = share_problem(**{option: getattr(cfg, option) for option in KIT_OPTIONS})  # before any kit is drawn
+    if problem:
+        raise ValueError("training option {}: {}".format(*problem))
     if not 0 < cfg.selection_alpha <= 1:
         raise ValueError(f"training option selection_alpha: must be in (0, 1], got {cfg.selection_alpha!r}")
     if cfg.combine not in COMBINE:
@@ -498,10 +503,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         temperature = cfg.temperature_start * (cfg.temperature_end / cfg.temperature_start) ** frac
 
         # 1. act: catalogues, one arrangement per random task, some of them random robots of a random joint count
-        batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}", torque_share=cfg.kit_torque_share,
-                                          pedestals=cfg.kit_pedestals, broad=cfg.kit_broad,
-                                          hebi_share=cfg.kit_hebi_share)
-                      for k in range(cfg.kits_per_batch)]
+        kit_args = {arg: getattr(cfg, option) for option, arg in KIT_OPTIONS.items()}
+        batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}", **kit_args) for k in range(cfg.kits_per_batch)]
         slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules, cfg.cost_cap))
                  for ms in batch_sets]
         which = rng.integers(0, len(batch_sets), cfg.episodes_per_batch)
