@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -119,9 +120,6 @@ class LoadedNetwork:
             if not isinstance(value, bool):  # a checkpoint file's field, so refused by name
                 raise ValueError(f"{name} {value!r} is not true or false")
         self.probe, self.dives = probe, dives
-        self.name = None  # the checkpoint's name (set by `_loaded`)
-        self.others: list[LoadedNetwork] = []  # a portfolio's further networks (the file's `members`) ...
-        self.shares: tuple[int, ...] = (1,)  # ... and the turns of each, itself first (the file's `turns`)
         # (task, parameter versions, targets, grid features, frozen head, targets in the base frame as numpy, gravity
         # in the base frame, the targets' clearance) of the last task scored
         self._task = None
@@ -232,21 +230,41 @@ def portfolio(path: Path, record: dict) -> tuple[list[Path], tuple[int, ...]]:
     return paths, tuple(shares)
 
 
-def _loaded(path: Path, module_set, member_of: Path | None = None) -> LoadedNetwork:
-    """The network of checkpoint `path` for `module_set`, with the members its file names (none for a member)."""
+class Networks(NamedTuple):
+    """What one weights file gives a catalogue: its own network then its `members`' (a portfolio, `Portfolio`),
+    their checkpoint names, and the evaluations per cycle of each (`turns`). The file's own network decides `probe`
+    and `dives`."""
+    networks: tuple[LoadedNetwork, ...]
+    names: tuple[str, ...]
+    shares: tuple[int, ...]
+
+    @property
+    def own(self) -> LoadedNetwork:
+        return self.networks[0]
+
+
+def _loaded(path: Path, module_set) -> Networks:
+    """The networks of checkpoint `path` for `module_set`: its own, then the members its file names. The file's own
+    network and its list of members are checked before any member is read, so a bad file is reported as itself."""
+    own, record = _one(path, module_set)
+    paths, shares = portfolio(path, record)
+    members = []
+    for p in paths:
+        member, member_record = _one(p, module_set)
+        if member_record.get("members"):
+            raise ValueError(f"{path}: member {p.name} has members of its own (a portfolio is one level deep)")
+        members.append(member)
+    return Networks((own, *members), tuple(p.stem for p in (path, *paths)), shares)
+
+
+def _one(path: Path, module_set) -> tuple[LoadedNetwork, dict]:
+    """The network of checkpoint `path` for `module_set`, and the file's record."""
     net, record = load_network(path)
-    if member_of is not None and record.get("members"):
-        raise ValueError(f"{member_of}: member {path.name} has members of its own (a portfolio is one level deep)")
     try:
-        loaded = LoadedNetwork(net, record["config"], module_set, record.get("probe", False),
-                               record.get("dives", False))
+        return LoadedNetwork(net, record["config"], module_set, record.get("probe", False),
+                             record.get("dives", False)), record
     except ValueError as e:
         raise ValueError(f"{path}: {e}") from None
-    loaded.name = path.stem
-    if member_of is None:
-        paths, loaded.shares = portfolio(path, record)
-        loaded.others = [_loaded(p, module_set, path) for p in paths]
-    return loaded
 
 
 def final_cost(child, task) -> float:
@@ -320,15 +338,19 @@ class DQNHeuristic(Configurable):
                               f"--heuristic-option weights=DIR/best.pt")
         return path
 
-    def network(self, module_set, task=None) -> LoadedNetwork:
+    def networks(self, module_set, task=None) -> Networks:
+        """The networks that score this catalogue (for `task`'s kind of scene), loaded once."""
         scene = "protocol" if task is None or self.weights or self._in_memory is not None else scene_of(task)
         key = (module_set.key, scene)
         if key not in self._nets and self._in_memory is not None:
-            self._nets[key] = LoadedNetwork(*self._in_memory, module_set)
+            self._nets[key] = Networks((LoadedNetwork(*self._in_memory, module_set),), ("in memory",), (1,))
         if key not in self._nets:
-            path = self.weights_for(module_set, task)
-            self._nets[key] = _loaded(path, module_set)
+            self._nets[key] = _loaded(self.weights_for(module_set, task), module_set)
         return self._nets[key]
+
+    def network(self, module_set, task=None) -> LoadedNetwork:
+        """The weights file's own network for this catalogue."""
+        return self.networks(module_set, task).own
 
     def prepare(self, module_set, task) -> None:
         self.network(module_set, task)
@@ -338,9 +360,9 @@ class DQNHeuristic(Configurable):
         if self._in_memory is not None:
             return {"weights": "in memory"}
         path = self.weights_for(module_set, task)
-        loaded = self.network(module_set, task)
+        nets = self.networks(module_set, task)
         return {"weights": path.stem, "file": str(path),
-                **({"members": [n.name for n in loaded.others], "turns": list(loaded.shares)} if loaded.others else {})}
+                **({"members": list(nets.names[1:]), "turns": list(nets.shares)} if len(nets.networks) > 1 else {})}
 
     def q_values(self, arrangement, task) -> np.ndarray:
         return self.network(arrangement.module_set, task).q_values(arrangement, task)
@@ -355,19 +377,18 @@ class DQNHeuristic(Configurable):
 
     def turns(self, module_set, task) -> tuple[int, ...]:
         """`Portfolio`: evaluations per cycle of each network of the file (itself, then its `members`)."""
-        return self.network(module_set, task).shares
+        return self.networks(module_set, task).shares
 
     def score_member(self, parent, children, task, member: int) -> np.ndarray:
         """`Portfolio`: h of each child by network `member` of the file (0: itself, then its `members`)."""
-        loaded = self.network(parent.module_set, task)
-        return self._h((loaded, *loaded.others)[member], parent, children, task)
+        return self._h(self.networks(parent.module_set, task).networks[member], parent, children, task)
 
     def score(self, parent, children, task) -> np.ndarray:
         """h of each child; for a file with `members`, the mean of its networks' h (what they agree on)."""
-        loaded = self.network(parent.module_set, task)
-        if not loaded.others:
-            return self._h(loaded, parent, children, task)
-        return np.mean([self._h(net, parent, children, task) for net in (loaded, *loaded.others)], axis=0)
+        nets = self.networks(parent.module_set, task).networks
+        if len(nets) == 1:
+            return self._h(nets[0], parent, children, task)
+        return np.mean([self._h(net, parent, children, task) for net in nets], axis=0)
 
     def _h(self, loaded, parent, children, task) -> np.ndarray:
         q = loaded.q_values(parent, task, mask=False)  # one batched forward pass serves every child
