@@ -13,6 +13,13 @@
   0.25 m column; three actuators (2.0 kg 80 Nm +-3.0 rad, 0.9 kg 30 Nm +-2.6 rad, 0.35 kg 6 Nm +-3.1 rad); light
   tubes (0.5 kg/m) of 0.25, 0.40 (turned by +pi/2) and 0.55 m with a 4 cm offset; a 90 degree knuckle and a 45 degree
   bracket; a 0.2 kg suction cup 0.08 m long and a 0.6 kg spindle 0.18 m long. Torque limits checked.
+- `kit-heldout-9003.json` (session 23): the generator with seed 9003, drawn before any run on it, with `handmade-d`
+  the fresh pair for the final check of a candidate (9001, 9002 and handmade-c had served in many sessions' tables).
+- `handmade-d.json` (session 23): a third hand-written benchmark kit, written before any run on it: a 8 cm riser and
+  a mount tilted by 30 degrees; four actuators (2.6 kg 120 Nm +-2.4 rad, 1.2 kg 45 Nm +-3.1 rad, 0.6 kg 15 Nm
+  +-1.6 rad, 0.25 kg 4 Nm +-3.1 rad): two of them with a narrow range; square extrusions (1.5 kg/m) of 0.15 m with no
+  offset, 0.30 m twisted by -pi/2 and 0.70 m with a 6 cm offset; a 60 degree bracket and a 0.10 m straight riser; a
+  1.0 kg torch 0.25 m long and a 0.1 kg camera 0.05 m long. Torque limits checked.
 - `../dev_catalogues/handmade-dev-b.json`: a second hand-written kit, for development only (choosing among training
   checkpoints, so that no checkpoint is picked on a benchmark catalogue); never in a benchmark table. A 5 cm floor
   flange and a mount tilted by 45 degrees; three actuators (40, 20 and 5 Nm); square bars of 0.20 m (twisted by
@@ -35,7 +42,7 @@ from modsyn.synthetic import random_kit
 
 FOLDER = Path(__file__).parent / "catalogues"
 DEV_FOLDER = Path(__file__).parent / "dev_catalogues"
-HELDOUT_SEEDS = (9001, 9002)
+HELDOUT_SEEDS = (9001, 9002, 9003)
 
 
 def _actuator(name, mass, torque, limit, height, side):
@@ -118,13 +125,33 @@ def handmade_c() -> ModuleSet:
     ], description="second hand-written benchmark kit unlike hebi-11 (bench/heldout_kits.py)", checks=("torque",))
 
 
+def handmade_d() -> ModuleSet:
+    riser = Module("riser-0.08", "base", (), hebi.MOUNT, Origin((0, 0, 0.08)), description="8 cm riser")
+    tilted = Module("tilted-30", "base", (), hebi.MOUNT, Origin((0, 0, 0.04), (math.pi / 6, 0, 0)),
+                    description="mount tilted by 30 degrees about x")
+    return ModuleSet("handmade-d", [
+        riser, tilted,
+        _actuator("base-120", 2.6, 120.0, 2.4, 0.12, 0.14),
+        _actuator("arm-45", 1.2, 45.0, 3.1, 0.08, 0.10),
+        _actuator("fore-15", 0.6, 15.0, 1.6, 0.06, 0.07),
+        _actuator("hand-4", 0.25, 4.0, 3.1, 0.035, 0.045),
+        _link("extrusion-0.15", 0.15, 0.0, 0.0, 0.02, 1.5, square=True),
+        _link("extrusion-0.30-twisted", 0.30, -math.pi / 2, 0.03, 0.02, 1.5, square=True),
+        _link("extrusion-0.70", 0.70, 0.0, 0.06, 0.025, 1.5, square=True),
+        _bracket("bracket-60", (0, 0.04, 0.05), (-math.pi / 3, 0, 0), 0.18, "60 degree bracket"),
+        _bracket("riser-0.10", (0, 0, 0.10), (0, 0, 0), 0.2, "0.10 m straight riser"),
+        hebi.tool("torch", 1.0, 0.25, 0.03),
+        hebi.tool("camera", 0.1, 0.05, 0.025),
+    ], description="third hand-written benchmark kit unlike hebi-11 (bench/heldout_kits.py)", checks=("torque",))
+
+
 def heldout_kit(seed: int = HELDOUT_SEEDS[0]) -> ModuleSet:
     return random_kit(np.random.default_rng(seed), f"kit-heldout-{seed}")
 
 
 if __name__ == "__main__":
     kits = [(FOLDER, heldout_kit(seed)) for seed in HELDOUT_SEEDS]
-    for folder, ms in (*kits, (FOLDER, handmade()), (FOLDER, handmade_c()), (DEV_FOLDER, handmade_dev_b())):
+    for folder, ms in (*kits, (FOLDER, handmade()), (FOLDER, handmade_c()), (FOLDER, handmade_d()), (DEV_FOLDER, handmade_dev_b())):
         folder.mkdir(exist_ok=True)
         ms.save(folder / f"{ms.name}.json")
         print(folder / f"{ms.name}.json", len(ms), "modules:", ", ".join(ms.names), "checks:", ms.checks)

@@ -427,7 +427,7 @@ def test_random_kit_options_keep_the_default_stream_and_do_what_they_say():
     mounts, and only them."""
     from pathlib import Path
     from modsyn.synthetic import KIT_RANGES, MOUNTS, random_kit
-    for seed in (9001, 9002):
+    for seed in (9001, 9002, 9003):
         stored = ModuleSet.load(Path(__file__).parents[1] / "bench" / "catalogues" / f"kit-heldout-{seed}.json")
         assert random_kit(np.random.default_rng(seed), f"kit-heldout-{seed}").to_dict() == stored.to_dict()
     assert all("torque" in random_kit(np.random.default_rng(s), "k", torque_share=1.0).checks for s in range(20))
