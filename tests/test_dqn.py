@@ -592,6 +592,59 @@ def test_a_kit_share_out_of_range_is_refused_by_its_training_option_name(tmp_pat
     assert not (tmp_path / "kit_hebi_share" / "last.pt").exists()
 
 
+def test_rehearsal_mixes_random_kits_into_a_one_catalogue_run_and_learning_starts_holds_back_the_steps(
+        tmp_path, hebi11, monkeypatch):
+    """rehearsal=0.5, 4 kits a batch: each batch draws 2 random kits beside the catalogue, the robots evaluated come
+    from both, and validation stays on the catalogue; rehearsal 0 draws none (the one-catalogue run as before).
+    learning_starts: no gradient step before that many episodes were acted, and steps after them."""
+    drawn, evaluated = [], []
+    real = dqn_train.random_kit
+    monkeypatch.setattr(dqn_train, "random_kit", lambda rng, name, **kw: (drawn.append(name), real(rng, name, **kw))[1])
+
+    class Spy(dqn_train.LocalEvaluator):
+        def __call__(self, triples):
+            evaluated.extend(a.module_set.name for a, _, _ in triples)
+            return super().__call__(triples)
+    monkeypatch.setattr(dqn_train, "LocalEvaluator", Spy)
+    validated = []
+    runs = dqn_train.validation_runs
+    monkeypatch.setattr(dqn_train, "validation_runs",
+                        lambda h, pairs, *a, **k: (validated.extend(ms.name for ms, _ in pairs), runs(h, pairs, *a, **k))[1])
+    small = dict(episodes_per_batch=32, kits_per_batch=4, buffer_episodes=2000, validate_every=100_000,
+                 validation_evaluations=2, validation_pairs=[(hebi11, TASK)], random_robots_start=1.0,
+                 random_robots_end=1.0, batch_size=16)  # every episode a complete robot, a sample fits at once
+    init = str(tmp_path / "start" / "last.pt")  # a universal network
+    dqn_train.train(None, tmp_path / "start", episodes=32, progress=False, **{**small, "kits_per_batch": 1})
+
+    drawn.clear(), evaluated.clear()
+    dqn_train.train(hebi11, tmp_path / "alone", episodes=64, progress=False, init=init, **small)
+    assert drawn == [] and set(evaluated) == {"hebi-11"}
+
+    drawn.clear(), evaluated.clear(), validated.clear()
+    summary = dqn_train.train(hebi11, tmp_path / "mixed", episodes=96, progress=False, init=init, rehearsal=0.5,
+                              **small)
+    assert len(drawn) == 2 * 3 and len(set(drawn)) == 6  # two fresh kits a batch
+    assert {"hebi-11"} < set(evaluated) and set(evaluated) <= {"hebi-11", *drawn}
+    assert 0.2 < evaluated.count("hebi-11") / len(evaluated) < 0.8
+    assert set(validated) == {"hebi-11"}
+
+    held = dqn_train.train(hebi11, tmp_path / "held", episodes=96, progress=False, init=init, learning_starts=64,
+                           **small)
+    steps = dqn_train.Config.gradient_steps_per_batch
+    assert summary["gradient_steps"] == 3 * steps
+    assert held["gradient_steps"] == 2 * steps  # the second and third batches: 64 episodes acted before them
+    assert dqn_train.train(hebi11, tmp_path / "never", episodes=96, progress=False, init=init,
+                           learning_starts=10**6, **small)["gradient_steps"] == 0
+
+    with pytest.raises(ValueError, match="training option rehearsal: mixes random kits into a one-catalogue run"):
+        dqn_train.train(None, tmp_path / "no-set", episodes=1, progress=False, rehearsal=0.5)
+    for bad in (1.0, 1.5):
+        with pytest.raises(ValueError, match="training option rehearsal: must be within"):
+            dqn_train.train(hebi11, tmp_path / "bad", episodes=1, progress=False, rehearsal=bad)
+    with pytest.raises(ValueError, match="a one-hot network cannot rehearse"):
+        dqn_train.train(hebi11, tmp_path / "one-hot", episodes=1, progress=False, init="hebi-11", rehearsal=0.5)
+
+
 def test_the_widened_paper_network_scores_protocol_tasks_as_before_and_sees_a_thin_board(hebi11):
     """Widening the shipped one-hot network to the overlap encoding keeps every Q-value on protocol tasks (their
     voxels are the network grid's), and a 2 cm board that misses every voxel centre, invisible to the paper's input,

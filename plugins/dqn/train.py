@@ -62,11 +62,16 @@ class Config:
     kit_pedestals: float = 0.0       # training kits' made-up mounts on a pedestal (`random_kit`)
     kit_broad: float = 0.0           # ... and made-up mounts and brackets of any tilt and turn (`random_kit`'s broad)
     kit_hebi_share: float = 0.5      # training kits made of HEBI's parts only (`random_kit`'s hebi_share)
+    rehearsal: float = 0.0           # with `module_set`: this share of each batch's kits are random kits as in
+                                     # universal training, so that a fine-tune keeps seeing what its network learnt
+                                     # on (one catalogue's episodes alone pull it away from them)
     ik_restarts: int = 8             # restarts per training target
     buffer_episodes: int = 100_000   # replay buffer size (episodes; each holds up to n_max transitions)
     batch_size: int = 256
     learning_rate: float = 5e-4
     gradient_steps_per_batch: int = 8
+    learning_starts: int = 0         # episodes acted before the first gradient step (0: once a sample fits): a
+                                     # warm start's first steps otherwise fit the few hundred episodes it has seen
     target_sync: int = 250           # gradient steps between target-network copies
     temperature_start: float = 0.3   # Boltzmann exploration on Q (Q is on the scale of the reward, ~[-1, 1])
     temperature_end: float = 0.02
@@ -320,6 +325,11 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         raise ValueError(f"training option selection_alpha: must be in (0, 1], got {cfg.selection_alpha!r}")
     if cfg.combine not in COMBINE:
         raise ValueError(f"training option combine: {cfg.combine!r} is not one of {', '.join(COMBINE)}")
+    if not 0 <= cfg.rehearsal < 1:
+        raise ValueError(f"training option rehearsal: must be within [0, 1), got {cfg.rehearsal!r}")
+    if cfg.rehearsal and fixed is None:
+        raise ValueError("training option rehearsal: mixes random kits into a one-catalogue run; name the catalogue "
+                         "with --set")
     if fixed is not None and fixed.n_max > cfg.n_max:
         raise ValueError(f"set {fixed.name}: n_max {fixed.n_max} exceeds the network's {cfg.n_max}")
 
@@ -332,6 +342,8 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
         for kept in ("combine", "cost_cap"):  # ... and keeps how it combines targets and scales costs, unless asked
             if kept not in overrides and kept in init_record.get("config", {}):
                 setattr(cfg, kept, init_record["config"][kept])
+        if init_net.architecture == "one-hot" and cfg.rehearsal:
+            raise ValueError(f"--init {cfg.init}: a one-hot network cannot rehearse random kits (rehearsal)")
         if init_net.architecture == "one-hot":
             # the paper's network of one catalogue: fine-tuned on it alone, reading obstacles by exact overlap (a
             # `centres` network is widened first, so it starts from the scores it had)
@@ -504,7 +516,10 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
 
         # 1. act: catalogues, one arrangement per random task, some of them random robots of a random joint count
         kit_args = {arg: getattr(cfg, option) for option, arg in KIT_OPTIONS.items()}
-        batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}", **kit_args) for k in range(cfg.kits_per_batch)]
+        # the catalogue first (near misses are searched on batch_sets[0]), then the rehearsed random kits
+        own = cfg.kits_per_batch if fixed is None else cfg.kits_per_batch - round(cfg.rehearsal * cfg.kits_per_batch)
+        batch_sets = [fixed or random_kit(rng, f"kit-{store.count + k}", **kit_args) for k in range(own)] + \
+            [random_kit(rng, f"kit-{store.count + k}", **kit_args) for k in range(own, cfg.kits_per_batch)]
         slots = [store.add(KitArrays.of(ms, cfg.w_joints, cfg.w_mass, cfg.max_modules, cfg.cost_cap))
                  for ms in batch_sets]
         which = rng.integers(0, len(batch_sets), cfg.episodes_per_batch)
@@ -567,7 +582,7 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
     def learn(scale: float):
         nonlocal loss_value
         # 4. learn: double DQN on sampled transitions, rewards rebuilt with the current curriculum scale
-        if buffer.size >= cfg.batch_size:
+        if buffer.size >= cfg.batch_size and stats["episodes"] >= cfg.learning_starts:
             for _ in range(cfg.gradient_steps_per_batch):
                 e, t = buffer.sample(rng, cfg.batch_size)
                 kits = store.gather(buffer.kits[e])
