@@ -325,7 +325,7 @@ def test_resume_after_kill_reaches_the_same_episode_count_and_logs_each_batch_on
 
 PIPELINE = dict(episodes_per_batch=32, kits_per_batch=2, buffer_episodes=4000, validate_every=96,
                 checkpoint_every=64, validation_count=1, validation_evaluations=2, search_every=3,
-                search_evaluations=4)
+                search_evaluations=4, kinematics=True, reach=True)
 
 
 def _training_record(out):
@@ -337,9 +337,10 @@ def _training_record(out):
 
 def test_evaluation_collected_late_trains_what_evaluation_at_once_trains_and_none_is_open_at_a_checkpoint(
         tmp_path, monkeypatch):
-    """The loop stores and learns from one batch while the next is evaluated (`submit`, collected by `absorb`): an
-    evaluator that does the work only when collected, one batch later, must give the same training as one that does it
-    when asked, every batch collected once and in order, and no batch open when validating or checkpointing."""
+    """The loop learns from one batch while the next is evaluated (`submit`, collected by `absorb`) and that batch's
+    geometry inputs are computed (`submit_geometry`, collected when it is stored): an evaluator that does the work
+    only when collected must give the same training as one that does it when asked, every batch collected once and in
+    order, and no batch open when validating or checkpointing."""
     eager = tmp_path / "eager"
     dqn_train.train(None, eager, episodes=320, progress=False, **PIPELINE)
 
@@ -356,8 +357,17 @@ def test_evaluation_collected_late_trains_what_evaluation_at_once_trains_and_non
                 return reached[n]
             return collect
 
+        def submit_geometry(self, *args):
+            n = sum(e == "geometry" for e, _ in events)
+            events.append(("geometry", n))
+
+            def collect():
+                events.append(("stored", n))
+                return env.episode_geometry(*args)
+            return collect
+
     def open_batches():
-        return sum(e == "submit" for e, _ in events) - sum(e == "collect" for e, _ in events)
+        return sum(e in ("submit", "geometry") for e, _ in events) - sum(e in ("collect", "stored") for e, _ in events)
 
     from modsyn_plugins.dqn import network
     save, runs = network.save_checkpoint, dqn_train.validation_runs
@@ -379,10 +389,14 @@ def test_evaluation_collected_late_trains_what_evaluation_at_once_trains_and_non
     assert rates == [round(sum(f for f, _ in reached[n]) / 32, 3) for n in range(10)]  # each batch its own robots'
     submitted = [n for e, n in events if e == "submit"]
     assert submitted == list(range(10)) and [n for e, n in events if e == "collect"] == submitted
+    assert [n for e, n in events if e == "geometry"] == [n for e, n in events if e == "stored"] == submitted
     opened = [n for e, n in events if e in ("save", "validate")]
     assert len(opened) >= 320 // 64 + 320 // 96 and set(opened) == {0}
-    overlapped = [a[1] == b[1] + 1 for a, b in zip(events, events[1:]) if a[0] == "submit" and b[0] == "collect"]
-    assert any(overlapped)  # somewhere the next batch was submitted before the last one was collected
+    # somewhere batch n's geometry was asked for, then batch n + 1 acted, and batch n stored only after that (the
+    # learning steps on the buffer without n run between them)
+    trail = [(e, n) for e, n in events if e in ("geometry", "submit", "stored")]
+    assert any(trail[i:i + 3] == [("geometry", n), ("submit", n + 1), ("stored", n)]
+               for i, (_, n) in enumerate(trail))
 
 
 def test_training_on_a_local_ray_cluster_trains_what_one_process_trains(tmp_path):
@@ -394,7 +408,7 @@ def test_training_on_a_local_ray_cluster_trains_what_one_process_trains(tmp_path
         out = tmp_path / name
         args = [sys.executable, "-m", "modsyn.cli", "train", "--episodes", "192", "--out", str(out), *extra]
         for k, v in PIPELINE.items():
-            args += ["--option", f"{k}={v}"]
+            args += ["--option", f"{k}={str(v).lower() if isinstance(v, bool) else v}"]
         done = subprocess.run(args, capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, done.stderr[-2000:]
         records.append(_training_record(out))
@@ -596,7 +610,7 @@ def test_rehearsal_mixes_random_kits_into_a_one_catalogue_run_and_learning_start
         tmp_path, hebi11, monkeypatch):
     """rehearsal=0.5, 4 kits a batch: each batch draws 2 random kits beside the catalogue, the robots evaluated come
     from both, and validation stays on the catalogue; rehearsal 0 draws none (the one-catalogue run as before).
-    learning_starts: no gradient step before that many episodes were acted, and steps after them."""
+    learning_starts: no gradient step before that many episodes were stored, and steps after them."""
     drawn, evaluated = [], []
     real = dqn_train.random_kit
     monkeypatch.setattr(dqn_train, "random_kit", lambda rng, name, **kw: (drawn.append(name), real(rng, name, **kw))[1])
@@ -631,8 +645,10 @@ def test_rehearsal_mixes_random_kits_into_a_one_catalogue_run_and_learning_start
     held = dqn_train.train(hebi11, tmp_path / "held", episodes=96, progress=False, init=init, learning_starts=64,
                            **small)
     steps = dqn_train.Config.gradient_steps_per_batch
-    assert summary["gradient_steps"] == 3 * steps
-    assert held["gradient_steps"] == 2 * steps  # the second and third batches: 64 episodes acted before them
+    # a batch is stored after the steps taken while the next one is evaluated: the first batch's steps find an
+    # empty buffer, the second's 32 episodes, the third's 64
+    assert summary["gradient_steps"] == 2 * steps
+    assert held["gradient_steps"] == 1 * steps
     assert dqn_train.train(hebi11, tmp_path / "never", episodes=96, progress=False, init=init,
                            learning_starts=10**6, **small)["gradient_steps"] == 0
 

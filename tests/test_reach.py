@@ -97,6 +97,28 @@ def test_relaxed_reach_finds_poses_the_robot_reaches_and_never_beats_the_reach_b
     assert solved >= 0.7 * len(arms)  # a local method from 4 starts: 79 % measured on these robots
 
 
+def test_relaxed_reach_of_a_row_does_not_depend_on_the_rows_beside_it():
+    """With each chain's joint count, a batch of chains from 0 to 6 joints gives every chain, to the last bit, what
+    it gets alone (what lets the trainer split a batch's geometry over Ray workers), and the same poses as solving
+    the batch padded to its longest chain."""
+    rng, arms = robots(5, 40)
+    f = np.concatenate([features_of(a) for a in arms])
+    lengths = np.array([len(a) for a in arms])
+    c = reach.chains_of(f, lengths)
+    assert len(set(c.joints.tolist())) >= 5
+    targets = np.array([np.r_[Chain.of(a).fk(rng.uniform(Chain.of(a).lower, Chain.of(a).upper))[:3, 3]
+                              + rng.normal(size=3) * 0.05, 0.0, 0.0, 1.0] for a in arms])
+    pe, ae, q = reach.relaxed_reach(c.fixed, c.lower, c.upper, targets, c.joints)
+    for k in range(len(arms)):
+        one = reach.chains_of(f[k:k + 1], lengths[k:k + 1])
+        pe1, ae1, q1 = reach.relaxed_reach(one.fixed, one.lower, one.upper, targets[k:k + 1], one.joints)
+        assert pe1[0] == pe[k] and ae1[0] == ae[k]
+        assert np.array_equal(q1[0], q[k, :one.joints[0]]) and not q[k, one.joints[0]:].any()
+    pe_all, ae_all, q_all = reach.relaxed_reach(c.fixed, c.lower, c.upper, targets)
+    np.testing.assert_allclose(pe, pe_all, atol=1e-9)
+    np.testing.assert_allclose(q, q_all, atol=1e-9)
+
+
 def test_static_load_is_pinocchios_gravity_torque_over_the_peak_torque():
     """At random angles and payloads, with gravity down or along a turned base's z, the static load from module
     features equals max_j |tau_j| / peak_j of RNEA on the robot's pinocchio model (`Robot.gravity_torques`)."""

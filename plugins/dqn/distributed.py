@@ -2,10 +2,17 @@
 
 Each task evaluates a chunk of (arrangement, task, torque) triples with its own evaluator stack and returns only
 what training needs (reached, joint angles at the first target), so nothing large travels back. `submit` returns
-at once: the trainer stores and learns from the batch before while the cluster evaluates this one."""
+at once: the trainer stores and learns from the batch before while the cluster evaluates this one. The geometry
+inputs of the episodes the trainer stores (`env.episode_geometry`) go the same way, ahead of the next batch's
+evaluations, and come back while the trainer learns."""
 from __future__ import annotations
 
 import numpy as np
+
+
+def _geometry_chunk(kits, tables, seqs, targets, n_max: int, form):
+    from .env import episode_geometry
+    return episode_geometry(kits, tables, seqs, targets, n_max, form)
 
 
 def _evaluate_chunk(triples, seed: int):
@@ -25,7 +32,7 @@ class RayEvaluator:
         if not ray.is_initialized():
             ray.init(address=None if address == "local" else address, include_dashboard=False,
                      log_to_driver=False)
-        self.remote = ray.remote(_evaluate_chunk)
+        self.remote, self.remote_geometry = ray.remote(_evaluate_chunk), ray.remote(_geometry_chunk)
         self.workers = max(int(ray.cluster_resources().get("CPU", 1)), 1)
 
     def submit(self, triples):
@@ -34,6 +41,19 @@ class RayEvaluator:
         chunks = np.array_split(np.arange(len(triples)), min(self.workers, len(triples)))
         futures = [self.remote.remote([triples[i] for i in c], self.seed) for c in chunks if len(c)]
         return lambda: [r for part in self.ray.get(futures) for r in part]
+
+    def submit_geometry(self, kits, tables, seqs, targets, n_max: int, form):
+        """`env.episode_geometry` in chunks of episodes: each row's inputs depend on its own episode alone."""
+        if not len(seqs):
+            return lambda: []
+        from dataclasses import fields
+
+        from .features import KitArrays
+        chunks = [c for c in np.array_split(np.arange(len(seqs)), min(self.workers, len(seqs))) if len(c)]
+        futures = [self.remote_geometry.remote(KitArrays(**{f.name: getattr(kits, f.name)[c] for f in fields(kits)}),
+                                               None if tables is None else tables[c], [seqs[i] for i in c],
+                                               np.asarray(targets)[c], n_max, form) for c in chunks]
+        return lambda: [g for part in self.ray.get(futures) for g in part]
 
     def __call__(self, triples) -> list[tuple[bool, np.ndarray]]:
         return self.submit(triples)()

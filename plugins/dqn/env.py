@@ -269,11 +269,23 @@ class Batch:
     geometry: object = None  # B x `reach.geometry_width`, for a network with geometry inputs
     clearance: object = None  # B x 26 (`occupancy.clearance`), for a network that reads it
 
-    def q(self, net):
+    def q(self, net, shared=None):
+        """Q (B x M). `shared`: `self.shared(net)` of a batch of the same kits and scenes, computed before."""
         if net.architecture == "one-hot":
             return net(self.one_hot(net.n_max, net.n_modules), self.target, self.grid)
-        return net(self.sequence, self.kit, self.kit_valid, self.torque, self.target, self.grid, self.geometry,
-                   self.clearance)
+        if shared is None:
+            return net(self.sequence, self.kit, self.kit_valid, self.torque, self.target, self.grid, self.geometry,
+                       self.clearance)
+        catalogue, grid_features = shared
+        return net.scores(self.sequence, self.kit, self.kit_valid, self.torque, self.target, grid_features,
+                          self.geometry, catalogue=catalogue, clearance=self.clearance)
+
+    def shared(self, net):
+        """What a universal network's scores take from the kits and the scenes alone (None for a one-hot one): a
+        state and the state after it share them, so the learning step computes them once for both."""
+        if net.architecture == "one-hot":
+            return None
+        return net.catalogue(self.kit, self.kit_valid), net.conv(self.grid)
 
     def one_hot(self, n_max: int, n_modules: int):
         """B x n_max x n_modules: row i one-hot over the i-th module, zero rows after the arrangement

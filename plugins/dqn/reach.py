@@ -195,10 +195,26 @@ def _cholesky_solve(A, b):
     return ca.vertcat(*x)
 
 
-def relaxed_reach(fixed, lower, upper, targets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def relaxed_reach(fixed, lower, upper, targets, joints=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(position error (m), axis error 1 - n . n_target, joint angles B x J) of the best of `STARTS` damped
     least-squares descents (`_descent`), per chain (B) and its target (B x 6: position, axis). Compiled: in numpy,
-    a search's 10 targets cost 4 ms per node, nearly all of it per-operation overhead; in C, 1 ms."""
+    a search's 10 targets cost 4 ms per node, nearly all of it per-operation overhead; in C, 1 ms. With each chain's
+    joint count (`joints`, B), each is solved padded to its own count's `_bucket`: then a row's result, to the last
+    bit, does not depend on the rows beside it (a batch split over Ray workers gives what it gives whole), and short
+    chains are not padded to the longest one's size."""
+    if joints is None:
+        return _relaxed_reach(fixed, lower, upper, targets)
+    B, J = lower.shape
+    pe, ae, q = np.zeros(B), np.zeros(B), np.zeros((B, J))
+    size = np.array([_bucket(int(j)) for j in joints], dtype=np.int64)
+    for b in np.unique(size):
+        rows, j = np.flatnonzero(size == b), min(int(b), J)  # every row here has at most j joints: the rest is padding
+        pe[rows], ae[rows], q[rows, :j] = _relaxed_reach(fixed[rows, :j + 1], lower[rows, :j], upper[rows, :j],
+                                                         targets[rows])
+    return pe, ae, q
+
+
+def _relaxed_reach(fixed, lower, upper, targets):
     B, J = lower.shape
     S, jm = STARTS, _bucket(J)
     if not B:
@@ -312,7 +328,7 @@ def geometry(sequence, lengths, last, targets, tables, kinematics: bool = False,
         chains = chains_of(sequence, lengths)
     x = [chain_summary(chains, sequence, lengths, targets)] if kinematics else []
     if reach:
-        pe, ae, q = relaxed_reach(chains.fixed, chains.lower, chains.upper, targets)
+        pe, ae, q = relaxed_reach(chains.fixed, chains.lower, chains.upper, targets, chains.joints)
         rows = np.arange(len(lengths))
         idx = np.minimum(lengths, LENGTHS - 1), np.maximum(np.asarray(last), 0)
         left = tables[idx] if tables.ndim == 3 else tables[rows, idx[0], idx[1]]

@@ -70,7 +70,7 @@ class Config:
     batch_size: int = 256
     learning_rate: float = 5e-4
     gradient_steps_per_batch: int = 8
-    learning_starts: int = 0         # episodes acted before the first gradient step (0: once a sample fits): a
+    learning_starts: int = 0         # episodes stored before the first gradient step (0: once a sample fits): a
                                      # warm start's first steps otherwise fit the few hundred episodes it has seen
     target_sync: int = 250           # gradient steps between target-network copies
     temperature_start: float = 0.3   # Boltzmann exploration on Q (Q is on the scale of the reward, ~[-1, 1])
@@ -243,9 +243,13 @@ def replaces(candidate: dict, kept: dict | None, alpha: float) -> bool:
 
 class RolloutEvaluator(Protocol):
     """What the trainer evaluates its finished robots with: (arrangement, task, torque) triples in, for each whether
-    it reaches and its joint angles at the first target out. `submit` starts the work and returns what collects it."""
+    it reaches and its joint angles at the first target out. `submit` starts the work and returns what collects it;
+    `submit_geometry` does the same for `env.episode_geometry` of a batch's stored episodes (a network with geometry
+    inputs), which would otherwise be a fifth of the trainer's time."""
 
     def submit(self, triples) -> Callable[[], list[tuple[bool, np.ndarray]]]: ...
+
+    def submit_geometry(self, kits, tables, seqs, targets, n_max: int, form) -> Callable[[], list[np.ndarray]]: ...
 
     def __call__(self, triples) -> list[tuple[bool, np.ndarray]]: ...
 
@@ -278,6 +282,10 @@ class LocalEvaluator:
 
     def submit(self, triples) -> Callable[[], list[tuple[bool, np.ndarray]]]:
         done = self(triples)  # nothing runs beside the trainer here
+        return lambda: done
+
+    def submit_geometry(self, kits, tables, seqs, targets, n_max: int, form) -> Callable[[], list[np.ndarray]]:
+        done = env.episode_geometry(kits, tables, seqs, targets, n_max, form)
         return lambda: done
 
     def __call__(self, triples) -> list[tuple[bool, np.ndarray]]:
@@ -565,19 +573,19 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
             robot, ms = Robot(b.arrangements[k]), b.batch_sets[b.which[k]]
             episodes += [(k, g_task, 1.0) for g_task in env.hindsight_tasks(
                 robot, b.tasks[k], feasible, q, rng, cfg, b.n_obstacles, "torque" in ms.checks, pool, b.workcells)]
-        geometry = [None] * len(episodes)
-        if any(form):
-            ks = np.array([k for k, _, _ in episodes])
-            geometry = env.episode_geometry(store.gather(b.kit_slots[ks]),
-                                            None if b.tables is None else b.tables[ks], [b.seqs[k] for k in ks],
-                                            [g.target_array[0] for _, g, _ in episodes], cfg.n_max, form)
-        for (k, task, terminal), g in zip(episodes, geometry):
-            buffer.add(b.kit_slots[k], b.seqs[k], task, terminal, g)
-        if cfg.search_every and (stats["episodes"] // cfg.episodes_per_batch) % cfg.search_every == 0:
-            near_misses(b.batch_sets[0], b.slots[0], b.kit_table[0], b.n_obstacles)
-        stats["episodes"] += len(b.seqs)
-        bar.update(len(b.seqs))
-        return returns, reach
+        ks = np.array([k for k, _, _ in episodes])
+        geometry = evaluate.submit_geometry(store.gather(b.kit_slots[ks]), None if b.tables is None else b.tables[ks],
+                                            [b.seqs[k] for k in ks], [g.target_array[0] for _, g, _ in episodes],
+                                            cfg.n_max, form) if any(form) else lambda: [None] * len(episodes)
+
+        def stored():  # once the geometry is in (on Ray: computed while the trainer learns), the batch is stored
+            for (k, task, terminal), g in zip(episodes, geometry()):
+                buffer.add(b.kit_slots[k], b.seqs[k], task, terminal, g)
+            if cfg.search_every and (stats["episodes"] // cfg.episodes_per_batch) % cfg.search_every == 0:
+                near_misses(b.batch_sets[0], b.slots[0], b.kit_table[0], b.n_obstacles)
+            stats["episodes"] += len(b.seqs)
+            bar.update(len(b.seqs))
+        return returns, reach, stored
 
     def learn(scale: float):
         nonlocal loss_value
@@ -594,12 +602,15 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                 targets, grids = buffer.targets[e], buffer.grids[e]
                 here, after = (buffer.geometry[e, t], buffer.geometry[e, t + 1]) if any(form) else (None, None)
                 free = buffer.clearance[e] if "clearance" in buffer.KEYS else None
-                q = env.make_batch(torch, kits, seq, t, targets, grids, cfg.n_max, here, free).q(net)
-                q_sa = q.gather(1, torch.from_numpy(action)[:, None]).squeeze(1)
+                now = env.make_batch(torch, kits, seq, t, targets, grids, cfg.n_max, here, free)
+                shared = now.shared(net)
+                q_sa = now.q(net, shared).gather(1, torch.from_numpy(action)[:, None]).squeeze(1)
                 with torch.no_grad():
                     nxt = env.make_batch(torch, kits, seq, t + 1, targets, grids, cfg.n_max, after, free)
                     mask = torch.from_numpy(np.ascontiguousarray(masks(kits, seq, t + 1)[:, :env.used_width(kits)]))
-                    choice = masked(nxt.q(net), mask).argmax(1, keepdim=True)
+                    shared = None if shared is None else \
+                        (tuple(c.detach() for c in shared[0]), shared[1].detach())  # the same kits and scenes
+                    choice = masked(nxt.q(net, shared), mask).argmax(1, keepdim=True)
                     bootstrap = nxt.q(target_net).gather(1, choice).squeeze(1)
                     bootstrap = torch.where(torch.from_numpy(last_step) | ~mask.any(1), 0.0, bootstrap)
                     y = torch.from_numpy(reward.astype(np.float32)) + bootstrap
@@ -621,22 +632,25 @@ def train(module_set=None, out: str | Path = "dqn-run", episodes: int | None = N
                     target_net.load_state_dict(net.state_dict())
             loss_value = float(loss.detach())
 
-    # The batch acted last is evaluated (on Ray: by its workers) while the trainer stores and learns from the batch
-    # before it, one batch behind; the pipeline is empty whenever it validates or checkpoints, so a resumed run
-    # starts from the state an uninterrupted one had there
+    # The batch acted last is evaluated (on Ray: by its workers) while the trainer learns from the batch before it,
+    # one batch behind; that batch's geometry inputs are asked for first, so they come back during the same learning
+    # steps and the batch is stored after them. The pipeline is empty whenever it validates or checkpoints, so a
+    # resumed run starts from the state an uninterrupted one had there
     pending = None
     while True:
         acted = stats["episodes"] + (len(pending.seqs) if pending else 0)
         drain = pending is not None and (acted >= next_val or acted >= next_ckpt)
         out_of_time = cfg.minutes is not None and time.perf_counter() - t_start >= cfg.minutes * 60
-        nxt = act(acted) if acted < cfg.episodes and not drain and not out_of_time else None
+        more = acted < cfg.episodes and not drain and not out_of_time
         if pending is None:
-            if nxt is None:
+            if not more:
                 break
-            pending = nxt
+            pending = act(acted)
             continue
-        returns, reach = absorb(pending)
+        returns, reach, stored = absorb(pending)
+        nxt = act(acted) if more else None
         learn(pending.scale)
+        stored()
         temperature, scale = pending.temperature, pending.scale
         pending = nxt
 
