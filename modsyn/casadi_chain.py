@@ -291,6 +291,29 @@ def _compile(f: ca.Function, cc: str, optimize: bool | None = None, so: Path | N
     return ca.external(name, str(so))
 
 
+def call(f: ca.Function, *inputs) -> list[np.ndarray]:
+    """`f`'s outputs at dense numpy inputs, each as a (rows x columns) array, evaluated through a `FunctionBuffer`
+    on the arrays' own memory. Calling `f` on arrays converts every input to a DM and every output back element by
+    element, which for a batched solver's 10^4-10^5 numbers costs more than the solve itself."""
+    if not all(f.sparsity_in(i).is_dense() for i in range(f.n_in())) or \
+            not all(f.sparsity_out(i).is_dense() for i in range(f.n_out())):
+        out = f(*inputs)
+        return [np.asarray(o) for o in (out if isinstance(out, (tuple, list)) else [out])]
+    buffer, run = f.buffer()
+    kept = []  # the buffer holds pointers into these until `run` returns
+    for i, x in enumerate(inputs):
+        a = np.asfortranarray(x, dtype=np.float64)
+        if a.size != f.nnz_in(i):
+            raise ValueError(f"{f.name()}: input {i} has {a.size} numbers, the function takes {f.nnz_in(i)}")
+        kept.append(a.reshape(-1, order="F"))
+        buffer.set_arg(i, memoryview(kept[-1]))
+    outputs = [np.empty(f.size_out(i), order="F") for i in range(f.n_out())]
+    for i, o in enumerate(outputs):
+        buffer.set_res(i, memoryview(o.reshape(-1, order="F")))
+    run()
+    return outputs
+
+
 def batched_solver(j_max: int, n_boxes: int, collisions: bool, iterations: int, batch: int) -> ca.Function:
     """[Q0; lambda0; P] (J+1+n_params x batch) -> the same after `iterations` LM steps, each column on its own."""
     key = ("solver", j_max, n_boxes, collisions, iterations, batch)

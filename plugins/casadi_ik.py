@@ -278,7 +278,7 @@ class CasadiIK(Configurable):
 
     @staticmethod
     def _run(jm, nb, collisions, iterations, X) -> np.ndarray:
-        return np.asarray(cc.batched_solver(jm, nb, collisions, iterations, X.shape[1])(X))
+        return cc.call(cc.batched_solver(jm, nb, collisions, iterations, X.shape[1]), X)[0]
 
     @staticmethod
     def _closest(robot, task, target, Q, k) -> np.ndarray:

@@ -122,7 +122,7 @@ class HaNLP(Configurable):
         P, Q0 = np.hstack(cols_P), np.hstack(cols_Q)
         batch = P.shape[1]
         X0 = np.vstack([Q0, np.full((1, batch), cc.LAMBDA0), P])
-        X = np.asarray(cc.batched_solver(jm, 0, False, self.iterations, batch)(X0))
+        X = cc.call(cc.batched_solver(jm, 0, False, self.iterations, batch), X0)[0]
         fk = self._fk_of(jm).map(batch)
         p, n, _ = fk(X[:jm], P[:12 * (jm + 1)])
         p, n = np.asarray(p), np.asarray(n)

@@ -345,3 +345,27 @@ def test_the_second_round_goes_only_to_robots_that_missed_few_targets(hebi11, re
             else:
                 assert not verdict.feasible
     assert seen == {True, False}  # both kinds of robot were met
+
+
+def test_a_casadi_function_called_on_numpy_buffers_gives_its_own_outputs_bit_for_bit():
+    """`casadi_chain.call` (a FunctionBuffer over the arrays' memory) against calling the function on DMs: the
+    batched LM solver, and a function of two inputs and two outputs, one a matrix; a wrong size is refused."""
+    import casadi as ca
+
+    from modsyn import casadi_chain as cc
+    rng = np.random.default_rng(3)
+    solver = cc.batched_solver(4, 1, True, 3, 7)
+    X = rng.random(solver.size_in(0))
+    want = np.asarray(solver(X))
+    assert want.shape == X.shape and not np.array_equal(want, X)
+    got, = cc.call(solver, X[:, :])
+    assert np.array_equal(got, want)
+    a, b = ca.SX.sym("a", 3, 2), ca.SX.sym("b", 2)
+    f = ca.Function("f", [a, b], [a @ b, ca.sin(a) * b[0]])
+    A, B = rng.random((3, 2)), rng.random(2)
+    out = cc.call(f, A, B)
+    assert [o.shape for o in out] == [(3, 1), (3, 2)]
+    for o, w in zip(out, f(A, B)):
+        assert np.array_equal(o, np.asarray(w))
+    with pytest.raises(ValueError, match="input 1 has 3 numbers, the function takes 2"):
+        cc.call(f, A, np.zeros(3))

@@ -215,6 +215,7 @@ def relaxed_reach(fixed, lower, upper, targets, joints=None) -> tuple[np.ndarray
 
 
 def _relaxed_reach(fixed, lower, upper, targets):
+    from modsyn import casadi_chain as cc
     B, J = lower.shape
     S, jm = STARTS, _bucket(J)
     if not B:
@@ -229,7 +230,7 @@ def _relaxed_reach(fixed, lower, upper, targets):
     q0[:, :, :J] = lower[:, None] + _FRACTIONS[None, :, :J] * (upper - lower)[:, None]
     columns = np.concatenate([q0, np.repeat(np.concatenate([packed, targets[:, :6], lo, hi], 1)[:, None], S, 1)],
                              2).reshape(B * S, -1)
-    out = np.asarray(_mapped(jm, B * S)(columns.T)).T.reshape(B, S, jm + 2)
+    out = cc.call(_mapped(jm, B * S), columns.T)[0].T.reshape(B, S, jm + 2)
     pe, ae = out[..., jm], out[..., jm + 1]
     best = (pe + AXIS_WEIGHT * ae).argmin(1)
     rows = np.arange(B)
