@@ -297,8 +297,7 @@ def call(f: ca.Function, *inputs) -> list[np.ndarray]:
     element, which for a batched solver's 10^4-10^5 numbers costs more than the solve itself."""
     if not all(f.sparsity_in(i).is_dense() for i in range(f.n_in())) or \
             not all(f.sparsity_out(i).is_dense() for i in range(f.n_out())):
-        out = f(*inputs)
-        return [np.asarray(o) for o in (out if isinstance(out, (tuple, list)) else [out])]
+        raise ValueError(f"{f.name()}: call takes functions of dense inputs and outputs only")
     buffer, run = f.buffer()
     kept = []  # the buffer holds pointers into these until `run` returns
     for i, x in enumerate(inputs):

@@ -369,3 +369,6 @@ def test_a_casadi_function_called_on_numpy_buffers_gives_its_own_outputs_bit_for
         assert np.array_equal(o, np.asarray(w))
     with pytest.raises(ValueError, match="input 1 has 3 numbers, the function takes 2"):
         cc.call(f, A, np.zeros(3))
+    sparse = ca.Function("sparse", [b], [ca.diag(b)])
+    with pytest.raises(ValueError, match="sparse: call takes functions of dense inputs and outputs only"):
+        cc.call(sparse, B)

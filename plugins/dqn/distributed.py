@@ -35,25 +35,25 @@ class RayEvaluator:
         self.remote, self.remote_geometry = ray.remote(_evaluate_chunk), ray.remote(_geometry_chunk)
         self.workers = max(int(ray.cluster_resources().get("CPU", 1)), 1)
 
-    def submit(self, triples):
-        if not triples:
-            return lambda: []
-        chunks = np.array_split(np.arange(len(triples)), min(self.workers, len(triples)))
-        futures = [self.remote.remote([triples[i] for i in c], self.seed) for c in chunks if len(c)]
+    def _chunks(self, n: int) -> list[np.ndarray]:
+        """Indices of n items in one chunk per worker (fewer when there are fewer items)."""
+        return [c for c in np.array_split(np.arange(n), min(self.workers, n)) if len(c)] if n else []
+
+    def _collect(self, futures):
         return lambda: [r for part in self.ray.get(futures) for r in part]
+
+    def submit(self, triples):
+        return self._collect([self.remote.remote([triples[i] for i in c], self.seed)
+                              for c in self._chunks(len(triples))])
 
     def submit_geometry(self, kits, tables, seqs, targets, n_max: int, form):
         """`env.episode_geometry` in chunks of episodes: each row's inputs depend on its own episode alone."""
-        if not len(seqs):
-            return lambda: []
         from dataclasses import fields
 
         from .features import KitArrays
-        chunks = [c for c in np.array_split(np.arange(len(seqs)), min(self.workers, len(seqs))) if len(c)]
-        futures = [self.remote_geometry.remote(KitArrays(**{f.name: getattr(kits, f.name)[c] for f in fields(kits)}),
-                                               None if tables is None else tables[c], [seqs[i] for i in c],
-                                               np.asarray(targets)[c], n_max, form) for c in chunks]
-        return lambda: [g for part in self.ray.get(futures) for g in part]
+        return self._collect([self.remote_geometry.remote(
+            KitArrays(**{f.name: getattr(kits, f.name)[c] for f in fields(kits)}), None if tables is None else tables[c],
+            [seqs[i] for i in c], np.asarray(targets)[c], n_max, form) for c in self._chunks(len(seqs))])
 
     def __call__(self, triples) -> list[tuple[bool, np.ndarray]]:
         return self.submit(triples)()

@@ -245,7 +245,7 @@ class RolloutEvaluator(Protocol):
     """What the trainer evaluates its finished robots with: (arrangement, task, torque) triples in, for each whether
     it reaches and its joint angles at the first target out. `submit` starts the work and returns what collects it;
     `submit_geometry` does the same for `env.episode_geometry` of a batch's stored episodes (a network with geometry
-    inputs), which would otherwise be a fifth of the trainer's time."""
+    inputs), so that a cluster computes them beside the evaluations instead of the trainer."""
 
     def submit(self, triples) -> Callable[[], list[tuple[bool, np.ndarray]]]: ...
 
